@@ -1,0 +1,258 @@
+//! Plane layouts of the map payloads and checked views over received samples.
+//!
+//! Both maps are `[f32]` slices of planes, each plane `rows * cols` cells in row-major order
+//! (row = elevation, column = azimuth), so a plane range is an NCHW tensor of batch 1.
+
+use crate::header::{FrameHeader, SCHEMA_VERSION};
+
+/// Planes of a point map: d, z (the FCN input of the paper's Sec. 2.1, in this order), then
+/// x, y, intensity and the mask.
+pub const POINT_MAP_PLANES: usize = 6;
+
+/// Planes of a box map: 2 objectness planes (softmax of deconv6a: background, vehicle) then 24
+/// box planes (deconv6b: the 8 corners' offsets, eq. 3).
+pub const BOX_MAP_PLANES: usize = 26;
+
+/// Upper bound on rows and on columns accepted from shared memory (protects size arithmetic).
+pub const MAX_DIM: u32 = 8192;
+
+/// The planes of a point map, in payload order.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PointPlane {
+    /// Horizontal range `sqrt(x^2 + y^2)` (paper Sec. 2.1), metres.
+    D = 0,
+    /// Height, metres (lidar frame).
+    Z = 1,
+    /// x, metres (lidar frame, forward).
+    X = 2,
+    /// y, metres (lidar frame, left).
+    Y = 3,
+    /// Reflectance.
+    Intensity = 4,
+    /// 1.0 for a filled cell, 0.0 for an empty one.
+    Mask = 5,
+}
+
+/// Number of `f32` in a point map payload of `rows x cols`.
+pub const fn point_map_len(rows: usize, cols: usize) -> usize {
+    POINT_MAP_PLANES * rows * cols
+}
+
+/// Number of `f32` in a box map payload of `rows x cols`.
+pub const fn box_map_len(rows: usize, cols: usize) -> usize {
+    BOX_MAP_PLANES * rows * cols
+}
+
+/// Why a received sample was rejected.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum LayoutError {
+    /// The header's schema version is not [`SCHEMA_VERSION`].
+    #[error("schema version {found}, expected {expected}")]
+    SchemaVersion {
+        /// Version in the header.
+        found: u32,
+        /// Version this build speaks.
+        expected: u32,
+    },
+    /// The header announces another number of planes than the topic carries.
+    #[error("header says {found} planes, topic carries {expected}")]
+    Planes {
+        /// Planes in the header.
+        found: u32,
+        /// Planes of the topic.
+        expected: usize,
+    },
+    /// Rows or columns are zero or above [`MAX_DIM`].
+    #[error("dimensions {rows} x {cols} out of range 1..={MAX_DIM}")]
+    Dimensions {
+        /// Rows in the header.
+        rows: u32,
+        /// Columns in the header.
+        cols: u32,
+    },
+    /// The payload length does not match `planes * rows * cols`.
+    #[error("payload has {found} f32, header implies {expected}")]
+    Length {
+        /// Elements in the payload.
+        found: usize,
+        /// Elements implied by the header.
+        expected: usize,
+    },
+}
+
+/// Checks a map header against a payload of `len` f32 carrying `planes` planes: schema
+/// version, plane count, dimensions in `1..=MAX_DIM`, and `len == planes * rows * cols`.
+/// Returns the cells per plane.
+pub fn check_map(header: &FrameHeader, len: usize, planes: usize) -> Result<usize, LayoutError> {
+    if header.schema_version != SCHEMA_VERSION {
+        return Err(LayoutError::SchemaVersion {
+            found: header.schema_version,
+            expected: SCHEMA_VERSION,
+        });
+    }
+    if header.planes as usize != planes {
+        return Err(LayoutError::Planes {
+            found: header.planes,
+            expected: planes,
+        });
+    }
+    let (rows, cols) = (header.rows, header.cols);
+    if rows == 0 || cols == 0 || rows > MAX_DIM || cols > MAX_DIM {
+        return Err(LayoutError::Dimensions { rows, cols });
+    }
+    let cells = rows as usize * cols as usize;
+    let expected = planes * cells;
+    if len != expected {
+        return Err(LayoutError::Length {
+            found: len,
+            expected,
+        });
+    }
+    Ok(cells)
+}
+
+/// A point map checked against its header, read in place.
+#[derive(Debug, Clone, Copy)]
+pub struct PointMapView<'a> {
+    data: &'a [f32],
+    rows: usize,
+    cols: usize,
+}
+
+impl<'a> PointMapView<'a> {
+    /// Checks the header (version, planes, dimensions) against the payload length.
+    pub fn new(header: &FrameHeader, data: &'a [f32]) -> Result<Self, LayoutError> {
+        check_map(header, data.len(), POINT_MAP_PLANES)?;
+        Ok(Self {
+            data,
+            rows: header.rows as usize,
+            cols: header.cols as usize,
+        })
+    }
+
+    /// Rows (elevation).
+    pub fn rows(&self) -> usize {
+        self.rows
+    }
+
+    /// Columns (azimuth).
+    pub fn cols(&self) -> usize {
+        self.cols
+    }
+
+    /// One plane, `rows * cols` cells.
+    pub fn plane(&self, p: PointPlane) -> &'a [f32] {
+        let n = self.rows * self.cols;
+        &self.data[p as usize * n..(p as usize + 1) * n]
+    }
+
+    /// The FCN input: planes d and z, an NCHW tensor `1 x 2 x rows x cols`, in place.
+    pub fn fcn_input(&self) -> &'a [f32] {
+        &self.data[..2 * self.rows * self.cols]
+    }
+
+    /// The whole payload.
+    pub fn as_slice(&self) -> &'a [f32] {
+        self.data
+    }
+}
+
+/// A box map checked against its header, read in place.
+#[derive(Debug, Clone, Copy)]
+pub struct BoxMapView<'a> {
+    data: &'a [f32],
+    rows: usize,
+    cols: usize,
+}
+
+impl<'a> BoxMapView<'a> {
+    /// Checks the header (version, planes, dimensions) against the payload length.
+    pub fn new(header: &FrameHeader, data: &'a [f32]) -> Result<Self, LayoutError> {
+        check_map(header, data.len(), BOX_MAP_PLANES)?;
+        Ok(Self {
+            data,
+            rows: header.rows as usize,
+            cols: header.cols as usize,
+        })
+    }
+
+    /// Rows (elevation).
+    pub fn rows(&self) -> usize {
+        self.rows
+    }
+
+    /// Columns (azimuth).
+    pub fn cols(&self) -> usize {
+        self.cols
+    }
+
+    /// The 2 objectness planes, `2 * rows * cols`.
+    pub fn objectness(&self) -> &'a [f32] {
+        &self.data[..2 * self.rows * self.cols]
+    }
+
+    /// The 24 box planes, `24 * rows * cols`.
+    pub fn boxes(&self) -> &'a [f32] {
+        &self.data[2 * self.rows * self.cols..]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn header(rows: u32, cols: u32, planes: u32) -> FrameHeader {
+        FrameHeader::new(0, 1, rows, cols, planes)
+    }
+
+    #[test]
+    fn point_map_planes_are_disjoint_and_ordered() {
+        let (r, c) = (3, 5);
+        let data: Vec<f32> = (0..point_map_len(r, c)).map(|i| i as f32).collect();
+        let v = PointMapView::new(&header(3, 5, 6), &data).unwrap();
+        assert_eq!(v.plane(PointPlane::D)[0], 0.0);
+        assert_eq!(v.plane(PointPlane::Z)[0], 15.0);
+        assert_eq!(v.plane(PointPlane::Mask)[14], (6 * 15 - 1) as f32);
+        assert_eq!(v.fcn_input().len(), 30);
+        assert_eq!(v.fcn_input()[29], 29.0);
+    }
+
+    #[test]
+    fn box_map_splits_objectness_and_boxes() {
+        let data = vec![0.5f32; box_map_len(2, 4)];
+        let v = BoxMapView::new(&header(2, 4, 26), &data).unwrap();
+        assert_eq!(v.objectness().len(), 16);
+        assert_eq!(v.boxes().len(), 24 * 8);
+    }
+
+    #[test]
+    fn inconsistent_headers_are_rejected() {
+        let data = vec![0.0f32; point_map_len(4, 4)];
+        assert!(matches!(
+            PointMapView::new(&header(4, 5, 6), &data),
+            Err(LayoutError::Length {
+                found: 96,
+                expected: 120
+            })
+        ));
+        assert!(matches!(
+            PointMapView::new(&header(4, 4, 2), &data),
+            Err(LayoutError::Planes { .. })
+        ));
+        assert!(matches!(
+            PointMapView::new(&header(0, 4, 6), &data),
+            Err(LayoutError::Dimensions { .. })
+        ));
+        assert!(matches!(
+            PointMapView::new(&header(u32::MAX, u32::MAX, 6), &data),
+            Err(LayoutError::Dimensions { .. })
+        ));
+        let mut h = header(4, 4, 6);
+        h.schema_version = 99;
+        assert!(matches!(
+            PointMapView::new(&h, &data),
+            Err(LayoutError::SchemaVersion { .. })
+        ));
+        assert!(PointMapView::new(&header(4, 4, 6), &data).is_ok());
+    }
+}
