@@ -1,1 +1,40 @@
-//! velofcn-detect
+//! # velofcn-detect: from the network's maps to boxes and tracks
+//!
+//! The paper's "Testing Phase", then a tracker for consumers:
+//!
+//! 1. **Candidates.** Every valid cell of the point map whose vehicle probability (objectness channel 1) beats
+//!    the background gives a [`Candidate`]: its 24 box-map values are decoded with the cell's exact point by the
+//!    inverse of eq. (3) ([`velofcn_geom::decode_corners`]) into 8 corners, the 24-d vector `b_p`.
+//! 2. **NMS.** Each candidate is scored by the number of candidates within `delta` in that 24-d space, counted
+//!    exactly with a spatial index ([`index`]); boxes are picked from high score to low; each pick removes the
+//!    candidates of all points inside its box; candidates scoring below 5 are outliers. A pick's box is fitted
+//!    to its corners by [`velofcn_geom::Box3::from_corners`] (mean centre, heading voted by the 8 edges, mean edge
+//!    lengths).
+//! 3. **Tracking.** [`Tracker`] follows AB3DMOT: a constant-velocity Kalman filter on
+//!    `(x, y, z, yaw, l, w, h)` with velocities, Hungarian assignment (pathfinding's `kuhn_munkres`) on BEV IoU
+//!    or centre distance with a gate, birth after `min_hits`, death after `max_age`, stable ids.
+//!
+//! ```
+//! use velofcn_detect::{DetectConfig, Detector};
+//! let mut det = Detector::new(DetectConfig::default()).unwrap();
+//! let (rows, cols) = (4, 8);
+//! let n = rows * cols;
+//! let point_map = vec![0.0f32; 6 * n]; // no points
+//! let objectness = vec![0.5f32; 2 * n];
+//! let boxes = vec![0.0f32; 24 * n];
+//! assert!(det.detect(&point_map, rows, cols, &objectness, &boxes).unwrap().is_empty());
+//! assert!(det.detect(&point_map, rows, cols, &objectness[..n], &boxes).is_err());
+//! ```
+#![warn(missing_docs)]
+
+mod config;
+mod detector;
+mod error;
+mod grid;
+pub mod index;
+mod types;
+
+pub use config::DetectConfig;
+pub use detector::Detector;
+pub use error::{DetectError, Result};
+pub use types::{Candidate, DetectStats, Detection, DetectionClass};

@@ -1,0 +1,91 @@
+//! Settings of the detection stage (the `[detect]` table of the pipeline TOML).
+
+use crate::error::{Result, invalid};
+use serde::{Deserialize, Serialize};
+
+/// Settings of candidate selection and the paper's NMS ("Testing Phase").
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DetectConfig {
+    /// A cell is a candidate when its vehicle probability (objectness channel 1) beats its background probability
+    /// (channel 0) **and** is above this threshold. With softmax planes and 0.5 this is exactly the paper's
+    /// `o_p,1 > o_p,0`.
+    pub objectness_threshold: f32,
+    /// The paper's delta: two candidates are neighbours when the L2 distance of their 24-d corner vectors
+    /// `b_p` is below this (metres).
+    pub delta: f64,
+    /// Candidates with fewer neighbours (the candidate itself included) are discarded as outliers (the paper's 5).
+    pub min_score: u32,
+    /// A point counts as inside a picked box when within this many metres of it (absorbs the f32 rounding of the
+    /// maps and small box errors so surface points are removed with their box).
+    pub inside_margin: f64,
+    /// Candidates with a decoded corner coordinate beyond this magnitude (metres) are dropped as garbage and
+    /// counted; the bound also keeps the neighbour index's rounding analysis valid.
+    pub max_coordinate: f64,
+}
+
+impl Default for DetectConfig {
+    fn default() -> Self {
+        Self {
+            objectness_threshold: 0.5,
+            delta: 1.0,
+            min_score: 5,
+            inside_margin: 0.1,
+            max_coordinate: 1.0e4,
+        }
+    }
+}
+
+impl DetectConfig {
+    /// Checks every field's range.
+    pub fn validate(&self) -> Result<()> {
+        if !self.objectness_threshold.is_finite() {
+            return Err(invalid("objectness_threshold", "must be finite"));
+        }
+        if !(self.delta.is_finite() && (1.0e-3..=1.0e3).contains(&self.delta)) {
+            return Err(invalid(
+                "delta",
+                format!("must be in [1e-3, 1e3] m, got {}", self.delta),
+            ));
+        }
+        if !(self.inside_margin.is_finite() && self.inside_margin > -0.5) {
+            return Err(invalid(
+                "inside_margin",
+                format!("must be finite and > -0.5, got {}", self.inside_margin),
+            ));
+        }
+        if !(self.max_coordinate.is_finite()
+            && self.max_coordinate > 0.0
+            && self.max_coordinate <= 1.0e6)
+        {
+            return Err(invalid(
+                "max_coordinate",
+                format!("must be in (0, 1e6] m, got {}", self.max_coordinate),
+            ));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_valid_and_bad_values_are_named() {
+        assert!(DetectConfig::default().validate().is_ok());
+        let bad = DetectConfig {
+            delta: 0.0,
+            ..Default::default()
+        };
+        assert!(matches!(
+            bad.validate(),
+            Err(crate::DetectError::InvalidConfig { field: "delta", .. })
+        ));
+        let bad = DetectConfig {
+            max_coordinate: f64::NAN,
+            ..Default::default()
+        };
+        assert!(bad.validate().is_err());
+    }
+}

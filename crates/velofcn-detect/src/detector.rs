@@ -1,0 +1,275 @@
+//! The detector: candidates from the network's maps, then the paper's NMS.
+
+use crate::error::{DetectError, Result};
+use crate::grid::PointGrid;
+use crate::index::{CODE, NeighbourIndex};
+use crate::{Candidate, DetectConfig, DetectStats, Detection, DetectionClass};
+use nalgebra::Vector3;
+use velofcn_geom::{PLANES, Plane, decode_corners, wrap_angle};
+
+/// Decodes candidates and runs the NMS of the paper's "Testing Phase", reusing its buffers between frames: after
+/// the first frames of a given size [`Detector::detect`] allocates nothing.
+#[derive(Debug, Clone)]
+pub struct Detector {
+    config: DetectConfig,
+    candidates: Vec<Candidate>,
+    vecs: Vec<[f64; CODE]>,
+    counts: Vec<u32>,
+    order: Vec<u32>,
+    removed: Vec<bool>,
+    index: NeighbourIndex,
+    grid: PointGrid,
+    detections: Vec<Detection>,
+    stats: DetectStats,
+}
+
+fn check(map: &'static str, planes: usize, rows: usize, cols: usize, got: usize) -> Result<()> {
+    let expected = planes * rows * cols;
+    if got != expected {
+        return Err(DetectError::Shape {
+            map,
+            planes,
+            rows,
+            cols,
+            expected,
+            got,
+        });
+    }
+    Ok(())
+}
+
+impl Detector {
+    /// A detector with validated settings.
+    pub fn new(config: DetectConfig) -> Result<Self> {
+        config.validate()?;
+        Ok(Self {
+            config,
+            candidates: Vec::new(),
+            vecs: Vec::new(),
+            counts: Vec::new(),
+            order: Vec::new(),
+            removed: Vec::new(),
+            index: NeighbourIndex::new(),
+            grid: PointGrid::default(),
+            detections: Vec::new(),
+            stats: DetectStats::default(),
+        })
+    }
+
+    /// The settings.
+    pub fn config(&self) -> &DetectConfig {
+        &self.config
+    }
+
+    /// Detects vehicles in one frame.
+    ///
+    /// - `point_map`: `PLANES x rows x cols` (d, z, x, y, intensity, mask; see [`velofcn_geom::Plane`]).
+    /// - `objectness`: `2 x rows x cols` softmax planes, channel 1 = vehicle.
+    /// - `boxes`: `24 x rows x cols`, the encoded corners of eq. (4) per cell.
+    ///
+    /// Every valid cell whose vehicle probability beats its background probability and
+    /// `objectness_threshold` is a candidate; its 24 values are decoded with the cell's exact point by the inverse
+    /// of eq. (3). Valid cells with a non-finite point or probability, and candidates with a non-finite box value,
+    /// are skipped and counted in [`DetectStats::non_finite`]. Then the NMS: each candidate's score is its number
+    /// of neighbours within `delta` in the 24-d corner space (see [`crate::index`]); candidates are picked from
+    /// high score to low; a pick becomes a [`Detection`] with the box fitted to its corners and removes the
+    /// candidates of all points inside that box (within `inside_margin`); candidates scoring below `min_score`
+    /// are outliers. Ties in score go to the lower cell index, so the output is deterministic.
+    ///
+    /// Returns an error only when a buffer's length does not match its shape.
+    pub fn detect(
+        &mut self,
+        point_map: &[f32],
+        rows: usize,
+        cols: usize,
+        objectness: &[f32],
+        boxes: &[f32],
+    ) -> Result<&[Detection]> {
+        let n = rows
+            .checked_mul(cols)
+            .filter(|n| n.checked_mul(PLANES * CODE).is_some() && *n <= u32::MAX as usize);
+        let Some(n) = n else {
+            return Err(DetectError::BadDimensions {
+                rows,
+                cols,
+                reason: "rows x cols overflows",
+            });
+        };
+        check("point_map", PLANES, rows, cols, point_map.len())?;
+        check("objectness", 2, rows, cols, objectness.len())?;
+        check("boxes", CODE, rows, cols, boxes.len())?;
+        self.stats = DetectStats {
+            cells: n,
+            ..Default::default()
+        };
+        self.collect_candidates(point_map, n, objectness, boxes);
+        self.nms();
+        Ok(&self.detections)
+    }
+
+    /// Runs only the NMS on given candidates (for benchmarks, tests and callers with their own decoding); their
+    /// `score` fields are overwritten. Candidates with a non-finite or out-of-range corner or point are skipped
+    /// and counted.
+    pub fn run_nms(&mut self, candidates: &[Candidate]) -> &[Detection] {
+        self.stats = DetectStats::default();
+        self.candidates.clear();
+        self.vecs.clear();
+        let lim = self.config.max_coordinate;
+        for c in candidates {
+            if !(c.corners.iter().all(|v| v.is_finite()) && c.point.iter().all(|v| v.is_finite())) {
+                self.stats.non_finite += 1;
+            } else if c.corners.iter().any(|v| v.abs() > lim) {
+                self.stats.out_of_range += 1;
+            } else {
+                self.candidates.push(*c);
+                self.vecs.push(c.corners);
+            }
+        }
+        self.stats.candidates = self.candidates.len();
+        self.nms();
+        &self.detections
+    }
+
+    fn collect_candidates(&mut self, pm: &[f32], n: usize, obj: &[f32], boxes: &[f32]) {
+        self.candidates.clear();
+        self.vecs.clear();
+        let plane = |p: Plane| &pm[p as usize * n..(p as usize + 1) * n];
+        let (xs, ys, zs, mask) = (
+            plane(Plane::X),
+            plane(Plane::Y),
+            plane(Plane::Z),
+            plane(Plane::Mask),
+        );
+        let (bg, fg) = obj.split_at(n);
+        let (thr, lim) = (self.config.objectness_threshold, self.config.max_coordinate);
+        for k in 0..n {
+            if mask[k] == 0.0 {
+                continue;
+            }
+            self.stats.valid += 1;
+            let (x, y, z) = (xs[k], ys[k], zs[k]);
+            if !(mask[k].is_finite()
+                && x.is_finite()
+                && y.is_finite()
+                && z.is_finite()
+                && bg[k].is_finite()
+                && fg[k].is_finite())
+            {
+                self.stats.non_finite += 1;
+                continue;
+            }
+            if !(fg[k] > bg[k] && fg[k] > thr) {
+                continue;
+            }
+            let mut code = [0.0f64; CODE];
+            let mut finite = true;
+            for (j, c) in code.iter_mut().enumerate() {
+                let v = boxes[j * n + k];
+                finite &= v.is_finite();
+                *c = v as f64;
+            }
+            if !finite {
+                self.stats.non_finite += 1;
+                continue;
+            }
+            let point = Vector3::new(x as f64, y as f64, z as f64);
+            let corners = decode_corners(&point, &code);
+            let mut flat = [0.0f64; CODE];
+            for (i, c) in corners.iter().enumerate() {
+                flat[3 * i..3 * i + 3].copy_from_slice(c.as_slice());
+            }
+            if flat.iter().any(|v| v.abs() > lim) {
+                self.stats.out_of_range += 1;
+                continue;
+            }
+            self.candidates.push(Candidate {
+                cell: k as u32,
+                point,
+                objectness: fg[k],
+                corners: flat,
+                score: 0,
+            });
+            self.vecs.push(flat);
+        }
+        self.stats.candidates = self.candidates.len();
+    }
+
+    fn nms(&mut self) {
+        let Self {
+            config,
+            candidates,
+            vecs,
+            counts,
+            order,
+            removed,
+            index,
+            grid,
+            detections,
+            stats,
+        } = self;
+        detections.clear();
+        index.count(vecs, config.delta, counts);
+        for (c, &s) in candidates.iter_mut().zip(counts.iter()) {
+            c.score = s;
+        }
+        order.clear();
+        order.extend(0..candidates.len() as u32);
+        order
+            .sort_unstable_by(|&a, &b| counts[b as usize].cmp(&counts[a as usize]).then(a.cmp(&b)));
+        removed.clear();
+        removed.resize(candidates.len(), false);
+        grid.build(candidates.iter().map(|c| (c.point.x, c.point.y)));
+        let margin = config.inside_margin;
+        for &i in order.iter() {
+            let i = i as usize;
+            if counts[i] < config.min_score {
+                break;
+            }
+            if removed[i] {
+                continue;
+            }
+            let mut bbox = candidates[i].bbox();
+            bbox.yaw = wrap_angle(bbox.yaw);
+            removed[i] = true;
+            let mut support = 1u32;
+            let bev = bbox.bev_corners();
+            let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+            for [x, y] in bev {
+                (x0, x1, y0, y1) = (x0.min(x), x1.max(x), y0.min(y), y1.max(y));
+            }
+            let m = margin.max(0.0);
+            grid.for_each_near(x0 - m, x1 + m, y0 - m, y1 + m, |j| {
+                if !removed[j] && bbox.contains(&candidates[j].point, margin) {
+                    removed[j] = true;
+                    support += 1;
+                }
+            });
+            detections.push(Detection {
+                bbox,
+                score: counts[i] as f32,
+                objectness: candidates[i].objectness,
+                num_points: support,
+                class: DetectionClass::Vehicle,
+            });
+        }
+        stats.outliers = (0..candidates.len())
+            .filter(|&i| !removed[i] && counts[i] < config.min_score)
+            .count();
+        stats.detections = detections.len();
+    }
+
+    /// The candidates of the last frame (Fig. 1c), with their NMS scores.
+    pub fn candidates(&self) -> &[Candidate] {
+        &self.candidates
+    }
+
+    /// The detections of the last frame (Fig. 1d).
+    pub fn detections(&self) -> &[Detection] {
+        &self.detections
+    }
+
+    /// The counts of the last frame.
+    pub fn stats(&self) -> &DetectStats {
+        &self.stats
+    }
+}
