@@ -1,0 +1,260 @@
+//! `label_2` files: one object a line, 15 columns (ground truth) or 16 (results, with a score).
+
+use crate::error::{KittiError, Result, read_text, write_file};
+use std::fmt::Write as _;
+use std::path::Path;
+use std::str::FromStr;
+
+/// The KITTI object classes, as spelled in `label_2` files.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum ObjectType {
+    /// `Car`.
+    Car,
+    /// `Van` (neither a true nor a false positive for Car).
+    Van,
+    /// `Truck`.
+    Truck,
+    /// `Pedestrian`.
+    Pedestrian,
+    /// `Person_sitting`.
+    PersonSitting,
+    /// `Cyclist`.
+    Cyclist,
+    /// `Tram`.
+    Tram,
+    /// `Misc`.
+    Misc,
+    /// `DontCare`: an image region whose detections count neither way.
+    DontCare,
+}
+
+impl ObjectType {
+    /// Every class, in the order above.
+    pub const ALL: [ObjectType; 9] = [
+        Self::Car,
+        Self::Van,
+        Self::Truck,
+        Self::Pedestrian,
+        Self::PersonSitting,
+        Self::Cyclist,
+        Self::Tram,
+        Self::Misc,
+        Self::DontCare,
+    ];
+
+    /// The name as written in KITTI files.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Car => "Car",
+            Self::Van => "Van",
+            Self::Truck => "Truck",
+            Self::Pedestrian => "Pedestrian",
+            Self::PersonSitting => "Person_sitting",
+            Self::Cyclist => "Cyclist",
+            Self::Tram => "Tram",
+            Self::Misc => "Misc",
+            Self::DontCare => "DontCare",
+        }
+    }
+}
+
+impl std::fmt::Display for ObjectType {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// A class name that is not one of KITTI's.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown KITTI object type `{0}`")]
+pub struct UnknownObjectType(pub String);
+
+impl FromStr for ObjectType {
+    type Err = UnknownObjectType;
+
+    /// Parses a KITTI class name, ignoring ASCII case as the devkit does (`strcasecmp`).
+    fn from_str(s: &str) -> std::result::Result<Self, Self::Err> {
+        Self::ALL
+            .into_iter()
+            .find(|t| t.as_str().eq_ignore_ascii_case(s))
+            .ok_or_else(|| UnknownObjectType(s.to_string()))
+    }
+}
+
+/// One line of a `label_2` file (camera frame: x right, y down, z forward, metres).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Label {
+    /// Class.
+    pub kind: ObjectType,
+    /// Fraction of the object leaving the image, 0..1 (-1 on DontCare lines and usually in results).
+    pub truncated: f64,
+    /// 0 fully visible, 1 partly occluded, 2 largely occluded, 3 unknown; [`Label::OCCLUDED_UNSET`] for the
+    /// file's -1 (DontCare lines, results).
+    pub occluded: u8,
+    /// Observation angle, -pi..pi: `rotation_y - atan2(x, z)` (see `Calib::box_to_label_fields`).
+    pub alpha: f64,
+    /// 2D box in the left colour image: left, top, right, bottom, pixels.
+    pub bbox: [f64; 4],
+    /// Height, width, length, metres.
+    pub dimensions: [f64; 3],
+    /// Bottom centre of the 3D box in the rectified camera frame, metres.
+    pub location: [f64; 3],
+    /// Rotation about the camera's y axis, -pi..pi (0: the object's length points along camera +x).
+    pub rotation_y: f64,
+    /// Detection score (the 16th column of result files), `None` for ground truth.
+    pub score: Option<f64>,
+}
+
+/// Column names, for error messages.
+const FIELDS: [&str; 16] = [
+    "type",
+    "truncated",
+    "occluded",
+    "alpha",
+    "bbox_left",
+    "bbox_top",
+    "bbox_right",
+    "bbox_bottom",
+    "height",
+    "width",
+    "length",
+    "x",
+    "y",
+    "z",
+    "rotation_y",
+    "score",
+];
+
+impl Label {
+    /// The in-memory value of the file's `occluded = -1`.
+    pub const OCCLUDED_UNSET: u8 = u8::MAX;
+
+    /// Height of the 2D box in pixels (what KITTI's difficulty levels threshold).
+    pub fn bbox_height(&self) -> f64 {
+        self.bbox[3] - self.bbox[1]
+    }
+
+    /// The label as one line of a KITTI file, without a newline: 15 columns, or 16 when `score` is set.
+    ///
+    /// Floats are written with two decimals like the official files (`%.2f`), the score with four so that
+    /// rankings keep their order; the devkit reads every column with `%lf`, so both parse.
+    pub fn to_line(&self) -> String {
+        let mut s = String::with_capacity(112);
+        let occ: i32 = if self.occluded == Self::OCCLUDED_UNSET {
+            -1
+        } else {
+            i32::from(self.occluded)
+        };
+        // Writing to a String cannot fail.
+        let _ = write!(
+            s,
+            "{} {:.2} {} {:.2} {:.2} {:.2} {:.2} {:.2} {:.2} {:.2} {:.2} {:.2} {:.2} {:.2} {:.2}",
+            self.kind.as_str(),
+            self.truncated,
+            occ,
+            self.alpha,
+            self.bbox[0],
+            self.bbox[1],
+            self.bbox[2],
+            self.bbox[3],
+            self.dimensions[0],
+            self.dimensions[1],
+            self.dimensions[2],
+            self.location[0],
+            self.location[1],
+            self.location[2],
+            self.rotation_y,
+        );
+        if let Some(score) = self.score {
+            let _ = write!(s, " {score:.4}");
+        }
+        s
+    }
+}
+
+fn float(tok: &str, path: &Path, line: usize, col: usize) -> Result<f64> {
+    let v: f64 = tok.parse().map_err(|_| {
+        KittiError::parse(path, line, FIELDS[col], format!("`{tok}` is not a number"))
+    })?;
+    if !v.is_finite() {
+        return Err(KittiError::parse(
+            path,
+            line,
+            FIELDS[col],
+            format!("`{tok}` is not finite"),
+        ));
+    }
+    Ok(v)
+}
+
+/// Parses one line of a `label_2` file (15 columns, or 16 with a score). `path` and `line` (1-based) only go into
+/// error messages.
+pub fn parse_label_line(text: &str, path: &Path, line: usize) -> Result<Label> {
+    let toks: Vec<&str> = text.split_whitespace().collect();
+    if toks.len() != 15 && toks.len() != 16 {
+        let field = FIELDS.get(toks.len()).copied().unwrap_or("line");
+        return Err(KittiError::parse(
+            path,
+            line,
+            field,
+            format!("expected 15 or 16 columns, found {}", toks.len()),
+        ));
+    }
+    let kind: ObjectType = toks[0]
+        .parse()
+        .map_err(|e: UnknownObjectType| KittiError::parse(path, line, FIELDS[0], e.to_string()))?;
+    let mut v = [0.0f64; 16];
+    for (col, tok) in toks.iter().enumerate().skip(1) {
+        v[col] = float(tok, path, line, col)?;
+    }
+    let occ = v[2];
+    let occluded = if occ == -1.0 {
+        Label::OCCLUDED_UNSET
+    } else if occ.fract() == 0.0 && (0.0..=3.0).contains(&occ) {
+        occ as u8
+    } else {
+        return Err(KittiError::parse(
+            path,
+            line,
+            FIELDS[2],
+            format!("`{}` is not one of -1, 0, 1, 2, 3", toks[2]),
+        ));
+    };
+    Ok(Label {
+        kind,
+        truncated: v[1],
+        occluded,
+        alpha: v[3],
+        bbox: [v[4], v[5], v[6], v[7]],
+        dimensions: [v[8], v[9], v[10]],
+        location: [v[11], v[12], v[13]],
+        rotation_y: v[14],
+        score: (toks.len() == 16).then_some(v[15]),
+    })
+}
+
+/// Parses the text of a whole `label_2` file; blank lines are skipped.
+pub fn parse_labels(text: &str, path: &Path) -> Result<Vec<Label>> {
+    text.lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+        .map(|(i, l)| parse_label_line(l, path, i + 1))
+        .collect()
+}
+
+/// Reads a `label_2` (or result) file.
+pub fn read_labels(path: impl AsRef<Path>) -> Result<Vec<Label>> {
+    let path = path.as_ref();
+    parse_labels(&read_text(path)?, path)
+}
+
+/// Writes labels one a line with [`Label::to_line`]; an empty slice gives an empty file (what the devkit expects
+/// for a frame without detections).
+pub fn write_labels(path: impl AsRef<Path>, labels: &[Label]) -> Result<()> {
+    let mut s = String::with_capacity(labels.len() * 112);
+    for l in labels {
+        s.push_str(&l.to_line());
+        s.push('\n');
+    }
+    write_file(path.as_ref(), s.as_bytes())
+}
