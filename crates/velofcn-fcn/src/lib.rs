@@ -1,1 +1,52 @@
-//! velofcn-fcn
+//! # velofcn-fcn
+//!
+//! The fully convolutional network of Li, Zhang, Xia (2016), Fig. 2, as a small engine on faer matrix
+//! products: conv1 (stride 2 rows x 4 cols), conv2, conv3 (stride 2), deconv4, `concat(conv2, deconv4)` ->
+//! deconv5a / deconv5b, `concat(conv1, deconv5a)` -> deconv6a (2-channel softmax objectness),
+//! `concat(conv1, deconv5b)` -> deconv6b (24-channel box map, Eq. (4)). Tensors are NCHW f32; output maps are
+//! the input's size.
+//!
+//! - Convolutions: im2col + one GEMM per image. Transposed convolutions: sub-pixel decomposition into
+//!   stride-1 phase convolutions, one GEMM per kernel tap on strided views of a zero-bordered copy of the
+//!   input, no im2col and no col2im ([`subpixel`]).
+//! - [`InferenceContext`] preallocates everything; after its first forward a forward allocates nothing.
+//! - [`TrainContext`] keeps activations and back-propagates given dL/d(logits) and dL/d(boxes); [`Sgd`] and
+//!   [`Adam`] update the model from [`Gradients`].
+//! - Weights are safetensors in ONNX layouts, the config as JSON in the metadata ([`Fcn::load`]).
+//!
+//! ```
+//! use velofcn_fcn::{Fcn, FcnConfig, InferenceContext};
+//! let fcn = Fcn::init(FcnConfig::default(), 42).unwrap();
+//! let mut ctx = InferenceContext::new(fcn.config(), 1, 64, 512).unwrap();
+//! let input = vec![0.0f32; 2 * 64 * 512];
+//! let out = ctx.forward(&fcn, &input, faer::Par::Seq).unwrap();
+//! assert_eq!(out.objectness.len(), 2 * 64 * 512);
+//! assert_eq!(out.boxes.len(), 24 * 64 * 512);
+//! ```
+#![warn(missing_docs)]
+
+pub mod config;
+pub mod error;
+mod gemm;
+pub mod geom;
+mod infer;
+mod io;
+pub mod layers;
+mod model;
+mod net;
+pub mod optim;
+#[cfg(test)]
+mod reference;
+pub mod subpixel;
+mod train;
+
+pub use config::{
+    BOX_CHANNELS, ConvSpec, FcnConfig, IN_CHANNELS, LAYERS, LayerId, LayerShape, OBJ_CHANNELS,
+};
+pub use error::{Error, Result};
+pub use faer::Par;
+pub use infer::{FcnOutput, InferenceContext};
+pub use io::CONFIG_KEY;
+pub use model::{Fcn, Gradients, LayerParams};
+pub use optim::{Adam, Sgd};
+pub use train::{TrainContext, TrainOutput};

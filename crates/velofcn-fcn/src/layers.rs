@@ -1,0 +1,370 @@
+//! Per-image layer kernels: conv forward/backward via im2col + GEMM, transposed conv backward via im2col of the
+//! output gradient, softmax over channels. The transposed conv forward lives in [`crate::subpixel`]; a
+//! GEMM + col2im forward ([`deconv_forward_col`]) is kept as the second, independent implementation it is
+//! tested against.
+
+use crate::gemm::{gemm, rm, rm_mut};
+use crate::geom::{ConvGeom, col2im_add, im2col};
+use faer::Par;
+
+/// `y = b + v` then ReLU (`v < 0 -> 0`; NaN passes through) on a `[c, p]` buffer.
+pub(crate) fn bias_act(y: &mut [f32], b: &[f32], relu: bool) {
+    let p = y.len() / b.len();
+    for (yc, &bc) in y.chunks_exact_mut(p).zip(b) {
+        for v in yc {
+            let t = *v + bc;
+            *v = if relu && t < 0.0 { 0.0 } else { t };
+        }
+    }
+}
+
+/// Conv forward on one image: `y[cout, ho*wo] = act(W[cout, cin*kh*kw] * im2col(scale * x) + b)`.
+#[allow(clippy::too_many_arguments)]
+pub fn conv_forward(
+    g: &ConvGeom,
+    x: &[f32],
+    scale: &[f32],
+    w: &[f32],
+    b: &[f32],
+    relu: bool,
+    col: &mut [f32],
+    y: &mut [f32],
+    par: Par,
+) {
+    let (k, p) = (g.col_rows(), g.col_cols());
+    let col = &mut col[..k * p];
+    im2col(g, x, scale, col);
+    gemm(
+        rm_mut(y, g.cout, p),
+        false,
+        rm(w, g.cout, k),
+        rm(col, k, p),
+        par,
+    );
+    bias_act(&mut y[..g.cout * p], b, relu);
+}
+
+/// Conv backward on one image, given `dy` = dL/d(pre-activation) `[cout, ho*wo]`:
+/// `dw += dy * col^T`, `db += sum_p dy`, and `dx += col2im(W^T * dy)` when `dx` is given.
+#[allow(clippy::too_many_arguments)]
+pub fn conv_backward(
+    g: &ConvGeom,
+    x: &[f32],
+    scale: &[f32],
+    w: &[f32],
+    dy: &[f32],
+    col: &mut [f32],
+    dw: &mut [f32],
+    db: &mut [f32],
+    dx: Option<&mut [f32]>,
+    par: Par,
+) {
+    let (k, p) = (g.col_rows(), g.col_cols());
+    let col = &mut col[..k * p];
+    im2col(g, x, scale, col);
+    let dym = rm(dy, g.cout, p);
+    gemm(
+        rm_mut(dw, g.cout, k),
+        true,
+        dym,
+        rm(col, k, p).transpose(),
+        par,
+    );
+    row_sums_add(dy, p, db);
+    if let Some(dx) = dx {
+        gemm(
+            rm_mut(col, k, p),
+            false,
+            rm(w, g.cout, k).transpose(),
+            dym,
+            par,
+        );
+        col2im_add(g, col, dx);
+    }
+}
+
+fn row_sums_add(m: &[f32], cols: usize, out: &mut [f32]) {
+    for (o, row) in out.iter_mut().zip(m.chunks_exact(cols)) {
+        *o += row.iter().map(|&v| v as f64).sum::<f64>() as f32;
+    }
+}
+
+/// Transposed conv forward by GEMM + col2im (`ga` = [`ConvGeom::deconv_adjoint`]):
+/// `y = act(col2im(W^T x) + b)`, `x` is `[cin, hi*wi]`, `W` is `[cin, cout*kh*kw]`.
+#[allow(clippy::too_many_arguments)]
+pub fn deconv_forward_col(
+    ga: &ConvGeom,
+    x: &[f32],
+    w: &[f32],
+    b: &[f32],
+    relu: bool,
+    col: &mut [f32],
+    y: &mut [f32],
+    par: Par,
+) {
+    let (k, p) = (ga.col_rows(), ga.col_cols());
+    let col = &mut col[..k * p];
+    gemm(
+        rm_mut(col, k, p),
+        false,
+        rm(w, ga.cout, k).transpose(),
+        rm(x, ga.cout, p),
+        par,
+    );
+    let y = &mut y[..ga.cin * ga.hi * ga.wi];
+    y.fill(0.0);
+    col2im_add(ga, col, y);
+    bias_act(y, b, relu);
+}
+
+/// One input source of a transposed conv's backward: the source activation (`[c, hi*wi]`, one image), the
+/// first input channel it occupies, and where its gradient goes.
+pub struct Source<'a> {
+    /// The activation that was concatenated into the input.
+    pub x: &'a [f32],
+    /// First input channel of this source.
+    pub c0: usize,
+    /// dL/dx for this source, accumulated (`None`: not needed).
+    pub dx: Option<&'a mut [f32]>,
+}
+
+/// Transposed conv backward on one image, `dy` = dL/d(pre-activation) `[cout, ho*wo]`. With
+/// `col = im2col_adjoint(dy)` (`[cout*kh*kw, hi*wi]`): `dW[c0.., :] += x * col^T`, `db += sum dy`,
+/// `dx += W[c0.., :] * col` for each source.
+#[allow(clippy::too_many_arguments)]
+pub fn deconv_backward(
+    ga: &ConvGeom,
+    w: &[f32],
+    dy: &[f32],
+    sources: &mut [Source<'_>],
+    col: &mut [f32],
+    dw: &mut [f32],
+    db: &mut [f32],
+    par: Par,
+) {
+    let (k, p) = (ga.col_rows(), ga.col_cols());
+    let col = &mut col[..k * p];
+    im2col(ga, dy, &[], col);
+    row_sums_add(dy, ga.hi * ga.wi, db);
+    let colm = rm(col, k, p);
+    for s in sources.iter_mut() {
+        let c = s.x.len() / p;
+        let dws = &mut dw[s.c0 * k..(s.c0 + c) * k];
+        gemm(
+            rm_mut(dws, c, k),
+            true,
+            rm(s.x, c, p),
+            colm.transpose(),
+            par,
+        );
+        if let Some(dx) = s.dx.as_deref_mut() {
+            gemm(rm_mut(dx, c, p), true, rm(&w[s.c0 * k..], c, k), colm, par);
+        }
+    }
+}
+
+/// Softmax over the channels of a `[c, p]` buffer, `logits -> probs`. A NaN logit makes that pixel's
+/// probabilities NaN; +-inf logits give NaN or 0/1 as IEEE arithmetic dictates; never panics.
+pub fn softmax_channels(logits: &[f32], c: usize, probs: &mut [f32]) {
+    let p = logits.len() / c;
+    for i in 0..p {
+        let mut m = f32::NEG_INFINITY;
+        for ch in 0..c {
+            m = m.max(logits[ch * p + i]);
+        }
+        let mut sum = 0.0;
+        for ch in 0..c {
+            let e = (logits[ch * p + i] - m).exp();
+            probs[ch * p + i] = e;
+            sum += e;
+        }
+        let inv = 1.0 / sum;
+        for ch in 0..c {
+            probs[ch * p + i] *= inv;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::{ConvSpec, LayerShape};
+    use crate::reference::{self, noise};
+    use crate::subpixel::DeconvPlan;
+    use proptest::prelude::*;
+
+    /// `(conv shape, deconv shape)` over odd sizes: a deconv whose output is the conv's input.
+    fn shapes() -> impl Strategy<Value = (LayerShape, LayerShape)> {
+        (
+            1..5usize,
+            1..5usize,
+            1..10usize,
+            1..12usize,
+            1..6usize,
+            1..9usize,
+            1..5usize,
+            1..5usize,
+            0..3usize,
+            0..4usize,
+        )
+            .prop_filter_map(
+                "kernel larger than input",
+                |(cin, cout, hi, wi, kh, kw, sh, sw, ph, pw)| {
+                    let ho = (hi + 2 * ph).checked_sub(kh)? / sh + 1;
+                    let wo = (wi + 2 * pw).checked_sub(kw)? / sw + 1;
+                    let spec = ConvSpec {
+                        out_channels: cout,
+                        kernel: [kh, kw],
+                        stride: [sh, sw],
+                        padding: [ph, pw],
+                    };
+                    let conv = LayerShape {
+                        spec,
+                        cin,
+                        hi,
+                        wi,
+                        ho,
+                        wo,
+                    };
+                    // Deconv with the same kernel/stride/padding from (ho, wo): its natural output size.
+                    let dho = ((ho - 1) * sh + kh)
+                        .checked_sub(2 * ph)
+                        .filter(|&v| v > 0)?;
+                    let dwo = ((wo - 1) * sw + kw)
+                        .checked_sub(2 * pw)
+                        .filter(|&v| v > 0)?;
+                    let dspec = ConvSpec {
+                        out_channels: cin,
+                        ..spec
+                    };
+                    let deconv = LayerShape {
+                        spec: dspec,
+                        cin: cout,
+                        hi: ho,
+                        wi: wo,
+                        ho: dho,
+                        wo: dwo,
+                    };
+                    Some((conv, deconv))
+                },
+            )
+    }
+
+    fn close(a: &[f32], b: &[f32], tol: f32) -> Result<(), TestCaseError> {
+        prop_assert_eq!(a.len(), b.len());
+        for (i, (x, y)) in a.iter().zip(b).enumerate() {
+            prop_assert!(
+                (x - y).abs() <= tol * (1.0 + y.abs()),
+                "at {}: {} vs {}",
+                i,
+                x,
+                y
+            );
+        }
+        Ok(())
+    }
+
+    fn relu(v: &mut [f32]) {
+        v.iter_mut().for_each(|x| *x = x.max(0.0));
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(200))]
+
+        #[test]
+        fn conv_matches_direct((s, _) in shapes(), seed in 0u64..1000, act in any::<bool>()) {
+            let g = ConvGeom::conv(&s);
+            let x = noise(s.cin * s.hi * s.wi, seed);
+            let w = noise(s.weight_len(), seed + 1);
+            let b = noise(s.cout(), seed + 2);
+            let mut col = vec![0.0; g.col_rows() * g.col_cols()];
+            let mut y = vec![f32::NAN; s.cout() * s.ho * s.wo];
+            conv_forward(&g, &x, &[], &w, &b, act, &mut col, &mut y, Par::Seq);
+            let mut want = reference::conv(&s, &x, &w, &b);
+            if act { relu(&mut want); }
+            close(&y, &want, 1e-5)?;
+        }
+
+        #[test]
+        fn deconv_subpixel_and_col2im_match_direct((_, s) in shapes(), seed in 0u64..1000, act in any::<bool>()) {
+            let x = noise(s.cin * s.hi * s.wi, seed);
+            let w = noise(s.weight_len(), seed + 1);
+            let b = noise(s.cout(), seed + 2);
+            let mut want = reference::deconv(&s, &x, &w, &b);
+            if act { relu(&mut want); }
+            let plan = DeconvPlan::new(&s);
+            let mut xp = vec![0.0; plan.padded_len()];
+            // Two sources, like a concat: split the channels.
+            let split = s.cin / 2;
+            let plane = s.hi * s.wi;
+            plan.pad_in(&x[..split * plane], 0, &mut xp);
+            plan.pad_in(&x[split * plane..], split, &mut xp);
+            let mut tmp = vec![0.0; plan.tmp_len()];
+            let mut y = vec![f32::NAN; s.cout() * s.ho * s.wo];
+            plan.forward(&xp, &w, &b, act, &mut tmp, &mut y, Par::Seq);
+            close(&y, &want, 1e-5)?;
+            let ga = ConvGeom::deconv_adjoint(&s);
+            let mut col = vec![0.0; ga.col_rows() * ga.col_cols()];
+            let mut y2 = vec![f32::NAN; y.len()];
+            deconv_forward_col(&ga, &x, &w, &b, act, &mut col, &mut y2, Par::Seq);
+            close(&y2, &want, 1e-5)?;
+        }
+
+        /// Backward of both layer kinds against central differences of L = <r, y> (f64 reference forward).
+        #[test]
+        fn backward_matches_finite_differences((c, d) in shapes(), seed in 0u64..1000) {
+            for (s, is_deconv) in [(c, false), (d, true)] {
+                let x = noise(s.cin * s.hi * s.wi, seed);
+                let w = noise(s.weight_len(), seed + 1);
+                let b = noise(s.cout(), seed + 2);
+                let r = noise(s.cout() * s.ho * s.wo, seed + 3);
+                let fwd = |x: &[f32], w: &[f32], b: &[f32]| -> f64 {
+                    let y = if is_deconv { reference::deconv(&s, x, w, b) } else { reference::conv(&s, x, w, b) };
+                    y.iter().zip(&r).map(|(a, b)| *a as f64 * *b as f64).sum()
+                };
+                let mut dw = vec![0.0; w.len()];
+                let mut db = vec![0.0; b.len()];
+                let mut dx = vec![0.0; x.len()];
+                if is_deconv {
+                    let ga = ConvGeom::deconv_adjoint(&s);
+                    let mut col = vec![0.0; ga.col_rows() * ga.col_cols()];
+                    let mut srcs = [Source { x: &x, c0: 0, dx: Some(&mut dx) }];
+                    deconv_backward(&ga, &w, &r, &mut srcs, &mut col, &mut dw, &mut db, Par::Seq);
+                } else {
+                    let g = ConvGeom::conv(&s);
+                    let mut col = vec![0.0; g.col_rows() * g.col_cols()];
+                    conv_backward(&g, &x, &[], &w, &r, &mut col, &mut dw, &mut db, Some(&mut dx), Par::Seq);
+                }
+                let h = 1e-2f32;
+                let check = |v: &[f32], grad: &[f32], which: usize| -> Result<(), TestCaseError> {
+                    for i in (0..v.len()).step_by(v.len().div_ceil(7)) {
+                        let mut p = v.to_vec();
+                        p[i] += h;
+                        let args = |p: &[f32]| match which { 0 => fwd(p, &w, &b), 1 => fwd(&x, p, &b), _ => fwd(&x, &w, p) };
+                        let up = args(&p);
+                        p[i] -= 2.0 * h;
+                        let fd = (up - args(&p)) / (2.0 * h as f64);
+                        // The loss is linear in each argument, so central differences are exact up to rounding.
+                        prop_assert!((fd - grad[i] as f64).abs() < 1e-3 * (1.0 + fd.abs()), "arg {} idx {}: fd {} vs {}", which, i, fd, grad[i]);
+                    }
+                    Ok(())
+                };
+                check(&x, &dx, 0)?;
+                check(&w, &dw, 1)?;
+                check(&b, &db, 2)?;
+            }
+        }
+    }
+
+    #[test]
+    fn softmax_is_normalized_and_propagates_nan() {
+        let logits = [1.0, -2.0, f32::NAN, 30.0, 0.5, 3.0, 0.0, -30.0];
+        let mut p = [0.0; 8];
+        softmax_channels(&logits, 2, &mut p);
+        for i in [0, 1, 3] {
+            assert!((p[i] + p[i + 4] - 1.0).abs() < 1e-6);
+        }
+        assert!((p[4] - 1.0 / (1.0 + (1.0f32 - 0.5).exp())).abs() < 1e-6);
+        assert!(p[2].is_nan() && p[6].is_nan());
+    }
+}

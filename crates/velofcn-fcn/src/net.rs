@@ -1,0 +1,150 @@
+//! The forward pass of the whole network over preallocated buffers, shared by inference and training.
+
+use crate::config::{FcnConfig, LAYERS, LayerId, LayerShape};
+use crate::error::{Error, Result};
+use crate::geom::ConvGeom;
+use crate::layers::conv_forward;
+use crate::model::Fcn;
+use crate::subpixel::DeconvPlan;
+use faer::Par;
+
+/// The layers whose outputs are concatenated (in this order) into a transposed conv's input.
+pub(crate) fn sources(id: LayerId) -> &'static [LayerId] {
+    match id {
+        LayerId::Conv1 | LayerId::Conv2 | LayerId::Conv3 => &[],
+        LayerId::Deconv4 => &[LayerId::Conv3],
+        LayerId::Deconv5a | LayerId::Deconv5b => &[LayerId::Conv2, LayerId::Deconv4],
+        LayerId::Deconv6a => &[LayerId::Conv1, LayerId::Deconv5a],
+        LayerId::Deconv6b => &[LayerId::Conv1, LayerId::Deconv5b],
+    }
+}
+
+/// Whether a ReLU follows the layer.
+pub(crate) fn has_relu(id: LayerId) -> bool {
+    !matches!(id, LayerId::Deconv6a | LayerId::Deconv6b)
+}
+
+/// Buffers and plans for one `(config, batch, h, w)`; `acts[l]` holds layer `l`'s output for the whole batch
+/// (`[batch, cout, ho, wo]`, after ReLU where there is one; deconv6a holds logits).
+pub(crate) struct Forward {
+    pub config: FcnConfig,
+    pub batch: usize,
+    pub h: usize,
+    pub w: usize,
+    pub shapes: [LayerShape; 8],
+    pub acts: Vec<Vec<f32>>,
+    plans: Vec<Option<DeconvPlan>>,
+    xp: Vec<Vec<f32>>,
+    col: Vec<f32>,
+    tmp: Vec<f32>,
+}
+
+impl Forward {
+    pub fn new(config: &FcnConfig, batch: usize, h: usize, w: usize) -> Result<Self> {
+        if batch == 0 {
+            return Err(Error::Config("batch must be >= 1".into()));
+        }
+        let shapes = config.shapes(h, w)?;
+        let acts = shapes
+            .iter()
+            .map(|s| vec![0.0; batch * s.cout() * s.ho * s.wo])
+            .collect();
+        let plans: Vec<Option<DeconvPlan>> = LAYERS
+            .iter()
+            .zip(&shapes)
+            .map(|(id, s)| id.is_deconv().then(|| DeconvPlan::new(s)))
+            .collect();
+        let xp = plans
+            .iter()
+            .map(|p| vec![0.0; p.as_ref().map_or(0, DeconvPlan::padded_len)])
+            .collect();
+        let tmp = vec![
+            0.0;
+            plans
+                .iter()
+                .flatten()
+                .map(DeconvPlan::tmp_len)
+                .max()
+                .unwrap_or(0)
+        ];
+        let col_len = LAYERS
+            .iter()
+            .zip(&shapes)
+            .filter(|(id, _)| !id.is_deconv())
+            .map(|(_, s)| ConvGeom::conv(s).col_rows() * ConvGeom::conv(s).col_cols())
+            .max()
+            .unwrap_or(0);
+        Ok(Self {
+            config: config.clone(),
+            batch,
+            h,
+            w,
+            shapes,
+            acts,
+            plans,
+            xp,
+            col: vec![0.0; col_len],
+            tmp,
+        })
+    }
+
+    /// Number of input values, `batch * 2 * h * w`.
+    pub fn input_len(&self) -> usize {
+        self.batch * crate::config::IN_CHANNELS * self.h * self.w
+    }
+
+    /// Runs all eight layers on `input` (`[batch, 2, h, w]`).
+    pub fn run(&mut self, fcn: &Fcn, input: &[f32], par: Par) -> Result<()> {
+        if fcn.config() != &self.config {
+            return Err(Error::ConfigMismatch(
+                "model config differs from the context's config",
+            ));
+        }
+        if input.len() != self.input_len() {
+            return Err(Error::Shape {
+                what: "input",
+                expected: self.input_len(),
+                got: input.len(),
+            });
+        }
+        let scale = self.config.input_scale;
+        for (li, &id) in LAYERS.iter().enumerate() {
+            let s = self.shapes[li];
+            let out_len = s.cout() * s.ho * s.wo;
+            let p = fcn.layer(id);
+            let (before, rest) = self.acts.split_at_mut(li);
+            let out = &mut rest[0];
+            match &self.plans[li] {
+                None => {
+                    let g = ConvGeom::conv(&s);
+                    let in_len = s.cin * s.hi * s.wi;
+                    for n in 0..self.batch {
+                        let x = if li == 0 {
+                            &input[n * in_len..(n + 1) * in_len]
+                        } else {
+                            &before[li - 1][n * in_len..(n + 1) * in_len]
+                        };
+                        let sc: &[f32] = if li == 0 { &scale } else { &[] };
+                        let y = &mut out[n * out_len..(n + 1) * out_len];
+                        conv_forward(&g, x, sc, &p.weight, &p.bias, true, &mut self.col, y, par);
+                    }
+                }
+                Some(plan) => {
+                    let xp = &mut self.xp[li];
+                    for n in 0..self.batch {
+                        let mut c0 = 0;
+                        for src in sources(id) {
+                            let ss = self.shapes[src.index()];
+                            let len = ss.cout() * ss.ho * ss.wo;
+                            plan.pad_in(&before[src.index()][n * len..(n + 1) * len], c0, xp);
+                            c0 += ss.cout();
+                        }
+                        let y = &mut out[n * out_len..(n + 1) * out_len];
+                        plan.forward(xp, &p.weight, &p.bias, has_relu(id), &mut self.tmp, y, par);
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,59 @@
+//! A forward after the first one makes no heap allocation (counting global allocator).
+
+mod common;
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use velofcn_fcn::{Fcn, FcnConfig, InferenceContext, Par};
+
+struct Counting;
+static ALLOCS: AtomicUsize = AtomicUsize::new(0);
+
+// SAFETY: forwards to the system allocator, only counting calls.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        unsafe { System.alloc(l) }
+    }
+    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        unsafe { System.dealloc(p, l) }
+    }
+    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        unsafe { System.realloc(p, l, n) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+fn allocations_of_second_forward(
+    config: FcnConfig,
+    batch: usize,
+    h: usize,
+    w: usize,
+    par: Par,
+) -> usize {
+    let fcn = Fcn::init(config, 1).unwrap();
+    let mut ctx = InferenceContext::new(fcn.config(), batch, h, w).unwrap();
+    let input = common::noise(batch * 2 * h * w, 3, -1.0, 1.0);
+    ctx.forward(&fcn, &input, par).unwrap();
+    let before = ALLOCS.load(Ordering::SeqCst);
+    let out = ctx.forward(&fcn, &input, par).unwrap();
+    let after = ALLOCS.load(Ordering::SeqCst);
+    assert!(out.objectness.iter().all(|p| p.is_finite()));
+    after - before
+}
+
+#[test]
+fn second_forward_allocates_nothing() {
+    // One test function so no other test thread allocates while we count.
+    assert_eq!(
+        allocations_of_second_forward(common::tiny(), 2, 8, 16, Par::Seq),
+        0
+    );
+    assert_eq!(
+        allocations_of_second_forward(FcnConfig::default(), 1, 64, 512, Par::Seq),
+        0
+    );
+}

@@ -1,0 +1,171 @@
+//! Whole-model tests: backward against finite differences of a loss, training reduces the loss, bad input.
+
+mod common;
+
+use velofcn_fcn::{Adam, Error, Fcn, Gradients, InferenceContext, LAYERS, Par, Sgd, TrainContext};
+
+const H: usize = 8;
+const W: usize = 16;
+
+/// Softmax cross-entropy on the objectness (labels: a fixed pattern) + 0.5 * L2 to a box target;
+/// returns (loss, dL/dlogits, dL/dboxes).
+fn loss(obj: &[f32], logits: &[f32], boxes: &[f32], batch: usize) -> (f64, Vec<f32>, Vec<f32>) {
+    let p = H * W;
+    let mut l = 0.0f64;
+    let mut gl = vec![0.0; logits.len()];
+    for n in 0..batch {
+        for i in 0..p {
+            let label = usize::from((i * 7 + n) % 5 == 0);
+            let base = n * 2 * p;
+            let q = obj[base + label * p + i] as f64;
+            l -= q.ln();
+            for c in 0..2 {
+                let y = if c == label { 1.0 } else { 0.0 };
+                gl[base + c * p + i] = obj[base + c * p + i] - y;
+            }
+        }
+    }
+    let target = common::noise(boxes.len(), 99, -1.0, 1.0);
+    let mut gb = vec![0.0; boxes.len()];
+    for ((g, &b), &t) in gb.iter_mut().zip(boxes).zip(&target) {
+        l += 0.5 * ((b - t) as f64).powi(2);
+        *g = b - t;
+    }
+    (l, gl, gb)
+}
+
+fn param(f: &mut Fcn, li: usize, k: usize) -> &mut f32 {
+    let l = &mut f.layers_mut()[li];
+    let nw = l.weight.len();
+    if k < nw {
+        &mut l.weight[k]
+    } else {
+        &mut l.bias[k - nw]
+    }
+}
+
+fn eval(fcn: &Fcn, ctx: &mut TrainContext, input: &[f32], batch: usize) -> f64 {
+    let out = ctx.forward(fcn, input, Par::Seq).unwrap();
+    loss(out.objectness, out.obj_logits, out.boxes, batch).0
+}
+
+#[test]
+fn whole_model_backward_matches_finite_differences() {
+    let batch = 2;
+    let fcn = Fcn::init(common::tiny(), 11).unwrap();
+    // Non-zero biases so that ReLU kinks are away from the probe points.
+    let mut fcn = fcn;
+    for (i, l) in fcn.layers_mut().iter_mut().enumerate() {
+        let b = common::noise(l.bias.len(), i as u64, -0.3, 0.3);
+        l.bias.copy_from_slice(&b);
+    }
+    let input = common::noise(batch * 2 * H * W, 5, -1.0, 1.0);
+    let mut ctx = TrainContext::new(fcn.config(), batch, H, W).unwrap();
+    let out = ctx.forward(&fcn, &input, Par::Seq).unwrap();
+    let (_, gl, gb) = loss(out.objectness, out.obj_logits, out.boxes, batch);
+    let mut grads = Gradients::zeros(fcn.config());
+    ctx.backward(&fcn, &gl, &gb, &mut grads, Par::Seq).unwrap();
+    let eps = 1e-2f32;
+    let mut checked = 0;
+    for (li, id) in LAYERS.iter().enumerate() {
+        let nw = fcn.layers()[li].weight.len();
+        let nb = fcn.layers()[li].bias.len();
+        for k in (0..nw + nb).step_by((nw + nb).div_ceil(6)) {
+            let mut f = fcn.clone();
+            let orig = *param(&mut f, li, k);
+            *param(&mut f, li, k) = orig + eps;
+            let up = eval(&f, &mut ctx, &input, batch);
+            *param(&mut f, li, k) = orig - eps;
+            let down = eval(&f, &mut ctx, &input, batch);
+            let fd = (up - down) / (2.0 * eps as f64);
+            let g = &grads.layers()[li];
+            let an = if k < nw { g.weight[k] } else { g.bias[k - nw] } as f64;
+            assert!(
+                (fd - an).abs() <= 2e-2 * (1.0 + fd.abs().max(an.abs())),
+                "{} param {k}: fd {fd} vs {an}",
+                id.name()
+            );
+            checked += 1;
+        }
+    }
+    assert!(checked > 40);
+}
+
+#[test]
+fn training_steps_reduce_the_loss() {
+    let batch = 2;
+    let input = common::noise(batch * 2 * H * W, 8, -2.0, 2.0);
+    for use_adam in [false, true] {
+        let mut fcn = Fcn::init(common::tiny(), 4).unwrap();
+        let mut ctx = TrainContext::new(fcn.config(), batch, H, W).unwrap();
+        let mut grads = Gradients::zeros(fcn.config());
+        let mut sgd = Sgd::new(2e-3, 0.9);
+        let mut adam = Adam::new(3e-3);
+        let first = eval(&fcn, &mut ctx, &input, batch);
+        for _ in 0..60 {
+            let out = ctx.forward(&fcn, &input, Par::Seq).unwrap();
+            let (_, gl, gb) = loss(out.objectness, out.obj_logits, out.boxes, batch);
+            ctx.backward(&fcn, &gl, &gb, &mut grads, Par::Seq).unwrap();
+            if use_adam {
+                adam.step(&mut fcn, &grads).unwrap()
+            } else {
+                sgd.step(&mut fcn, &grads).unwrap()
+            }
+        }
+        let last = eval(&fcn, &mut ctx, &input, batch);
+        assert!(last < 0.7 * first, "adam={use_adam}: {first} -> {last}");
+    }
+}
+
+#[test]
+fn batch_items_are_independent() {
+    // Image 1 of a batch of 2 equals the same image run alone.
+    let fcn = Fcn::init(common::tiny(), 2).unwrap();
+    let input = common::noise(2 * 2 * H * W, 1, -3.0, 3.0);
+    let mut two = InferenceContext::new(fcn.config(), 2, H, W).unwrap();
+    let mut one = InferenceContext::new(fcn.config(), 1, H, W).unwrap();
+    let o2 = two.forward(&fcn, &input, Par::Seq).unwrap();
+    let (obj2, box2) = (o2.objectness.to_vec(), o2.boxes.to_vec());
+    let o1 = one.forward(&fcn, &input[2 * H * W..], Par::Seq).unwrap();
+    assert_eq!(o1.objectness, &obj2[2 * H * W..]);
+    assert_eq!(o1.boxes, &box2[24 * H * W..]);
+}
+
+#[test]
+fn bad_input_is_an_error_and_nan_does_not_panic() {
+    let fcn = Fcn::init(common::tiny(), 2).unwrap();
+    let mut ctx = InferenceContext::new(fcn.config(), 1, H, W).unwrap();
+    let short = vec![0.0; 2 * H * W - 1];
+    assert!(matches!(
+        ctx.forward(&fcn, &short, Par::Seq),
+        Err(Error::Shape { what: "input", .. })
+    ));
+    let other = Fcn::init(velofcn_fcn::FcnConfig::default(), 2).unwrap();
+    assert!(matches!(
+        ctx.forward(&other, &short, Par::Seq),
+        Err(Error::ConfigMismatch(_))
+    ));
+    assert!(InferenceContext::new(fcn.config(), 1, H, W + 1).is_err());
+    assert!(InferenceContext::new(fcn.config(), 0, H, W).is_err());
+    let mut input = common::noise(2 * H * W, 1, -3.0, 3.0);
+    input[5] = f32::NAN;
+    input[H * W + 9] = f32::INFINITY;
+    let out = ctx.forward(&fcn, &input, Par::Seq).unwrap();
+    // NaN propagates (documented): some outputs are NaN, and the call returned normally.
+    assert!(out.objectness.iter().any(|p| p.is_nan()));
+    let mut tctx = TrainContext::new(fcn.config(), 1, H, W).unwrap();
+    let mut grads = Gradients::zeros(fcn.config());
+    let g = vec![0.0; 2 * H * W];
+    assert!(
+        tctx.backward(&fcn, &g, &g, &mut grads, Par::Seq).is_err(),
+        "backward before forward"
+    );
+    tctx.forward(&fcn, &input, Par::Seq).unwrap();
+    assert!(matches!(
+        tctx.backward(&fcn, &g, &g, &mut grads, Par::Seq),
+        Err(Error::Shape {
+            what: "grad_boxes",
+            ..
+        })
+    ));
+}
