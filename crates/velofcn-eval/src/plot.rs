@@ -1,0 +1,308 @@
+//! Pictures: the precision-recall curve and the four panels of the paper's Fig. 1, as text-free PNGs.
+//!
+//! Colours (documented here because the pictures carry no text):
+//! - PR curve ([`pr_curve_png`]): white background, light grey grid every 0.1, recall on x (0..1, left to
+//!   right), precision on y (0..1, bottom to top); Easy [`EASY`] green, Moderate [`MODERATE`] blue, Hard
+//!   [`HARD`] red. Each curve is the devkit's interpolated precision at the 41 recall samples `i / 40`.
+//! - Panels (a) and (b) ([`map_png`]): one map cell is `sx x sy` pixels, row 0 at the top, column 0 at the left
+//!   (the +y side), as the sensor sees it. Empty cells are black; values use [`ramp`] (dark blue low, yellow
+//!   high): (a) the d channel, near bright / far dark; (b) the vehicle confidence 0..1.
+//! - Panels (c) and (d) ([`bev_png`]): bird's-eye view, lidar x forward pointing up the picture, y left pointing
+//!   left, sensor at the bottom centre, grid every 10 m. Points dark grey ([`POINTS`]); ground-truth cars green
+//!   ([`GROUND_TRUTH`]), other ground truth (Van, Truck) olive ([`GROUND_TRUTH_OTHER`]); candidate boxes thin red
+//!   ([`CANDIDATE`]); boxes after NMS thick blue ([`DETECTION`]). A box's heading is a line from its centre to its
+//!   front edge.
+
+mod canvas;
+
+pub use canvas::{Canvas, Rgb, ramp};
+
+use crate::{EvalError, N_SAMPLE_PTS};
+use std::path::Path;
+use velofcn_geom::Box3;
+
+/// Easy curve colour.
+pub const EASY: Rgb = [0, 150, 0];
+/// Moderate curve colour.
+pub const MODERATE: Rgb = [20, 80, 220];
+/// Hard curve colour.
+pub const HARD: Rgb = [220, 30, 30];
+/// BEV point colour.
+pub const POINTS: Rgb = [90, 90, 90];
+/// Ground-truth Car colour.
+pub const GROUND_TRUTH: Rgb = [0, 170, 0];
+/// Other ground-truth colour (Van, Truck: ignored in training and evaluation).
+pub const GROUND_TRUTH_OTHER: Rgb = [150, 150, 0];
+/// Candidate box colour (before NMS).
+pub const CANDIDATE: Rgb = [235, 60, 60];
+/// Detection colour (after NMS).
+pub const DETECTION: Rgb = [30, 70, 230];
+
+const GRID: Rgb = [225, 225, 225];
+const AXES: Rgb = [0, 0, 0];
+const WHITE: Rgb = [255, 255, 255];
+
+/// Draws precision-recall curves (41 samples each, recall `i / 40`) with their colours; values are clamped to
+/// [0, 1], NaN drawn as 0.
+pub fn pr_curve_png(path: &Path, curves: &[(&[f64], Rgb)]) -> Result<(), EvalError> {
+    let (w, h, m) = (640usize, 460usize, 40.0);
+    let mut c = Canvas::new(w, h, WHITE);
+    let (pw, ph) = (w as f64 - 2.0 * m, h as f64 - 2.0 * m);
+    let to_px = |r: f64, p: f64| (m + r * pw, m + (1.0 - p) * ph);
+    for k in 0..=10 {
+        let t = f64::from(k) / 10.0;
+        let (x, _) = to_px(t, 0.0);
+        let (_, y) = to_px(0.0, t);
+        c.line(x, m, x, m + ph, 1, GRID);
+        c.line(m, y, m + pw, y, 1, GRID);
+    }
+    for (values, color) in curves {
+        if values.len() != N_SAMPLE_PTS {
+            return Err(EvalError::Size {
+                what: "precision curve",
+                expected: N_SAMPLE_PTS,
+                got: values.len(),
+            });
+        }
+        let clean = |v: f64| {
+            if v.is_finite() {
+                v.clamp(0.0, 1.0)
+            } else {
+                0.0
+            }
+        };
+        for i in 1..N_SAMPLE_PTS {
+            let r = |k: usize| k as f64 / (N_SAMPLE_PTS - 1) as f64;
+            let (x0, y0) = to_px(r(i - 1), clean(values[i - 1]));
+            let (x1, y1) = to_px(r(i), clean(values[i]));
+            c.line(x0, y0, x1, y1, 3, *color);
+        }
+    }
+    c.line(m, m, m, m + ph, 2, AXES);
+    c.line(m, m + ph, m + pw, m + ph, 2, AXES);
+    c.line(m + pw, m, m + pw, m + ph, 1, AXES);
+    c.line(m, m, m + pw, m, 1, AXES);
+    c.save_png(path)
+}
+
+/// Draws a `rows x cols` map (panels a and b of Fig. 1): cell `k` gets `ramp((values[k] - lo) / (hi - lo))`,
+/// reversed when `hi < lo`, black where `mask[k] == 0`; each cell is `sx x sy` pixels.
+#[allow(clippy::too_many_arguments)]
+pub fn map_png(
+    path: &Path,
+    rows: usize,
+    cols: usize,
+    values: &[f32],
+    mask: &[f32],
+    lo: f64,
+    hi: f64,
+    (sx, sy): (usize, usize),
+) -> Result<(), EvalError> {
+    for (what, got) in [("map values", values.len()), ("map mask", mask.len())] {
+        if got != rows * cols {
+            return Err(EvalError::Size {
+                what,
+                expected: rows * cols,
+                got,
+            });
+        }
+    }
+    let mut c = Canvas::new(cols * sx, rows * sy, [0, 0, 0]);
+    for r in 0..rows {
+        for q in 0..cols {
+            let k = r * cols + q;
+            if mask[k] == 0.0 {
+                continue;
+            }
+            let color = ramp((f64::from(values[k]) - lo) / (hi - lo));
+            let (x, y) = ((q * sx) as i64, (r * sy) as i64);
+            c.fill_rect(x, y, x + sx as i64, y + sy as i64, color);
+        }
+    }
+    c.save_png(path)
+}
+
+/// The region and scale of a bird's-eye view, lidar frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BevView {
+    /// Forward range `[min, max]`, metres (bottom to top of the picture).
+    pub x_range: [f64; 2],
+    /// Lateral range `[min, max]`, metres (right to left of the picture).
+    pub y_range: [f64; 2],
+    /// Pixels per metre.
+    pub px_per_m: f64,
+}
+
+impl Default for BevView {
+    /// The camera's front field: 0..70 m ahead, 40 m either side, 10 px/m.
+    fn default() -> Self {
+        Self {
+            x_range: [0.0, 70.0],
+            y_range: [-40.0, 40.0],
+            px_per_m: 10.0,
+        }
+    }
+}
+
+impl BevView {
+    fn size(&self) -> (usize, usize) {
+        let w = ((self.y_range[1] - self.y_range[0]) * self.px_per_m)
+            .ceil()
+            .max(1.0) as usize;
+        let h = ((self.x_range[1] - self.x_range[0]) * self.px_per_m)
+            .ceil()
+            .max(1.0) as usize;
+        (w.min(8192), h.min(8192))
+    }
+
+    /// Pixel coordinates (column, row) of lidar (x, y).
+    pub fn to_px(&self, x: f64, y: f64) -> (f64, f64) {
+        (
+            (self.y_range[1] - y) * self.px_per_m,
+            (self.x_range[1] - x) * self.px_per_m,
+        )
+    }
+}
+
+/// Boxes drawn in one colour and pen width.
+#[derive(Debug, Clone, Copy)]
+pub struct BoxLayer<'a> {
+    /// The boxes.
+    pub boxes: &'a [Box3],
+    /// Their colour.
+    pub color: Rgb,
+    /// Pen width, pixels.
+    pub thick: u32,
+}
+
+/// Draws a bird's-eye view (panels c and d of Fig. 1): a 10 m grid, the points `(x, y)`, then each layer in
+/// order (later layers on top).
+pub fn bev_png(
+    path: &Path,
+    view: &BevView,
+    points: &[[f64; 2]],
+    layers: &[BoxLayer<'_>],
+) -> Result<(), EvalError> {
+    let (w, h) = view.size();
+    let mut c = Canvas::new(w, h, WHITE);
+    let grid = |a: f64, b: f64| {
+        ((a / 10.0).ceil() as i64..=(b / 10.0).floor() as i64).map(|k| k as f64 * 10.0)
+    };
+    for gx in grid(view.x_range[0], view.x_range[1]) {
+        let (_, y) = view.to_px(gx, 0.0);
+        c.line(0.0, y, w as f64, y, 1, GRID);
+    }
+    for gy in grid(view.y_range[0], view.y_range[1]) {
+        let (x, _) = view.to_px(0.0, gy);
+        c.line(x, 0.0, x, h as f64, 1, GRID);
+    }
+    for p in points {
+        let (x, y) = view.to_px(p[0], p[1]);
+        if x.is_finite() && y.is_finite() {
+            c.set(x.round() as i64, y.round() as i64, POINTS);
+        }
+    }
+    for layer in layers {
+        for b in layer.boxes {
+            let q = b.bev_corners();
+            for i in 0..4 {
+                let (x0, y0) = view.to_px(q[i][0], q[i][1]);
+                let (x1, y1) = view.to_px(q[(i + 1) % 4][0], q[(i + 1) % 4][1]);
+                c.line(x0, y0, x1, y1, layer.thick, layer.color);
+            }
+            // CORNER_ORDER: corners 0 and 3 are the front edge.
+            let front = [(q[0][0] + q[3][0]) / 2.0, (q[0][1] + q[3][1]) / 2.0];
+            let (x0, y0) = view.to_px(b.center.x, b.center.y);
+            let (x1, y1) = view.to_px(front[0], front[1]);
+            c.line(x0, y0, x1, y1, layer.thick, layer.color);
+        }
+    }
+    // The sensor.
+    let (sx, sy) = view.to_px(0.0, 0.0);
+    c.fill_rect(
+        sx as i64 - 3,
+        sy as i64 - 6,
+        sx as i64 + 4,
+        sy as i64 + 1,
+        AXES,
+    );
+    c.save_png(path)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Vector3;
+
+    fn decode(path: &Path) -> (u32, u32, Vec<u8>) {
+        let dec = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(path).unwrap()));
+        let mut r = dec.read_info().unwrap();
+        let mut buf = vec![0; r.output_buffer_size().unwrap()];
+        let info = r.next_frame(&mut buf).unwrap();
+        (info.width, info.height, buf)
+    }
+
+    fn pixel(img: &(u32, u32, Vec<u8>), x: usize, y: usize) -> [u8; 3] {
+        let k = (y * img.0 as usize + x) * 3;
+        [img.2[k], img.2[k + 1], img.2[k + 2]]
+    }
+
+    fn tmp(name: &str) -> std::path::PathBuf {
+        let dir = std::env::temp_dir().join(format!("velofcn-eval-plot-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        dir.join(name)
+    }
+
+    #[test]
+    fn pr_curve_puts_a_flat_curve_where_it_belongs() {
+        let path = tmp("pr.png");
+        let half = [0.5; N_SAMPLE_PTS];
+        pr_curve_png(&path, &[(&half, MODERATE)]).unwrap();
+        let img = decode(&path);
+        // y of precision 0.5: 40 + 0.5 * 380 = 230; x of recall 0.5: 40 + 0.5 * 560 = 320.
+        assert_eq!(pixel(&img, 320, 230), MODERATE);
+        assert_ne!(pixel(&img, 320, 200), MODERATE);
+        assert!(pr_curve_png(&path, &[(&half[..40], EASY)]).is_err());
+    }
+
+    #[test]
+    fn map_cells_follow_values_and_mask() {
+        let path = tmp("map.png");
+        let values = [0.0, 1.0, 0.5, 0.25, 0.0, 0.0];
+        let mask = [1.0, 1.0, 1.0, 1.0, 0.0, 1.0];
+        map_png(&path, 2, 3, &values, &mask, 0.0, 1.0, (2, 3)).unwrap();
+        let img = decode(&path);
+        assert_eq!((img.0, img.1), (6, 6));
+        assert_eq!(pixel(&img, 0, 0), ramp(0.0));
+        assert_eq!(pixel(&img, 3, 2), ramp(1.0));
+        assert_eq!(pixel(&img, 2, 4), [0, 0, 0]); // masked cell (row 1, col 1)
+        assert!(map_png(&path, 2, 3, &values[..5], &mask, 0.0, 1.0, (1, 1)).is_err());
+    }
+
+    #[test]
+    fn bev_draws_boxes_at_their_place() {
+        let path = tmp("bev.png");
+        let view = BevView::default();
+        // A car 20 m ahead, 5 m to the left, 4 m long (along x) and 2 m wide.
+        let car = [Box3::new(Vector3::new(20.0, 5.0, -0.8), 4.0, 2.0, 1.5, 0.0)];
+        bev_png(
+            &path,
+            &view,
+            &[[30.0, -10.0]],
+            &[BoxLayer {
+                boxes: &car,
+                color: DETECTION,
+                thick: 1,
+            }],
+        )
+        .unwrap();
+        let img = decode(&path);
+        assert_eq!((img.0, img.1), (800, 700));
+        // Left edge y = 6: column (40 - 6) * 10 = 340; x from 18 to 22: rows 480..520.
+        assert_eq!(pixel(&img, 340, 500), DETECTION);
+        // The centre of the box is empty except for the heading line (row 500 from the centre to the front).
+        assert_ne!(pixel(&img, 345, 510), DETECTION);
+        assert_eq!(pixel(&img, 350, 490), DETECTION); // heading line, column of y = 5
+        assert_eq!(pixel(&img, 500, 400), POINTS); // the point (30, -10)
+    }
+}
