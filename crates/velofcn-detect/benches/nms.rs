@@ -38,7 +38,7 @@ fn bench(c: &mut Criterion) {
         g.bench_with_input(BenchmarkId::new("full_nms", n), &n, |b, _| {
             b.iter(|| black_box(det.run_nms(black_box(&cands)).len()))
         });
-        if n <= 10_000 {
+        if n <= 5_000 {
             g.bench_with_input(BenchmarkId::new("naive_count", n), &n, |b, _| {
                 b.iter(|| black_box(neighbour_counts_naive(black_box(&vecs), delta).len()))
             });

@@ -29,15 +29,19 @@ const EPS: f64 = 1.0e-6;
 const OFF: i64 = 1 << 20;
 const LIM: i64 = OFF - 1;
 
-/// Squared L2 distance of two corner vectors; the one exact check both the index and the reference use.
+/// Squared L2 distance of two corner vectors; the one exact check both the index and the reference use. Eight
+/// independent partial sums (a fixed order, so the result is deterministic) let the compiler vectorise it and
+/// keep it off the add-latency chain.
 #[inline]
 pub fn dist2(a: &[f64; CODE], b: &[f64; CODE]) -> f64 {
-    let mut s = 0.0;
-    for k in 0..CODE {
-        let d = a[k] - b[k];
-        s += d * d;
+    let mut acc = [0.0f64; 8];
+    for chunk in 0..3 {
+        for l in 0..8 {
+            let d = a[8 * chunk + l] - b[8 * chunk + l];
+            acc[l] += d * d;
+        }
     }
-    s
+    ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7]))
 }
 
 /// The reference: `counts[i] = #{ j : dist2(v_i, v_j) < delta^2 }`, quadratic in `vecs.len()`.
@@ -64,6 +68,9 @@ pub struct NeighbourIndex {
     /// Corner vectors in `entries` order.
     sorted: Vec<[f64; CODE]>,
     cells: Vec<Cell>,
+    /// Counts in `entries` order, and a difference array for the range increments of sure neighbours.
+    local: Vec<u32>,
+    diff: Vec<i64>,
 }
 
 fn key_of(ix: i64, iy: i64, iz: i64) -> u64 {
@@ -143,18 +150,27 @@ impl NeighbourIndex {
         self.sorted
             .extend(self.entries.iter().map(|e| vecs[e.2 as usize]));
         let d2 = delta * delta;
+        let n = vecs.len();
+        self.local.clear();
+        self.local.resize(n, 0);
+        self.diff.clear();
+        self.diff.resize(n + 1, 0);
         let mut neigh = [0usize; 27];
         for a in 0..self.cells.len() {
             let nn = self.neighbour_cells(a, &mut neigh);
-            let cell = &self.cells[a];
-            for p in cell.start..cell.end {
-                let x = &self.sorted[p];
-                let mut total = 0u32;
-                for &b in &neigh[..nn] {
-                    total += self.count_in_cell(x, b, delta, d2);
+            // Each unordered pair is decided once: within a cell from its lower position, across cells from the
+            // cell with the lower index.
+            for &b in &neigh[..nn] {
+                if b >= a {
+                    self.count_pairs(a, b, delta, d2);
                 }
-                counts[self.entries[p].2 as usize] = total;
             }
+        }
+        let mut run = 0i64;
+        for p in 0..n {
+            run += self.diff[p];
+            // `run` counts sure neighbours added as ranges; +1 for the candidate itself.
+            counts[self.entries[p].2 as usize] = self.local[p] + run as u32 + 1;
         }
     }
 
@@ -186,26 +202,35 @@ impl NeighbourIndex {
         n
     }
 
-    /// Members of cell `b` within `delta` of `x`, pruned by the triangle inequality (see the module page).
-    #[inline]
-    fn count_in_cell(&self, x: &[f64; CODE], b: usize, delta: f64, d2: f64) -> u32 {
-        let cell = &self.cells[b];
-        let d = dist2(x, &cell.centroid).sqrt();
-        let ents = &self.entries[cell.start..cell.end];
+    /// Decides every pair (member of cell `a`, member of cell `b`) once, pruned by the triangle inequality (see
+    /// the module page), and adds each neighbour pair to both members' counts. For `a == b` only pairs of
+    /// distinct members, each once.
+    fn count_pairs(&mut self, a: usize, b: usize, delta: f64, d2: f64) {
+        let (ca, cb) = (&self.cells[a], &self.cells[b]);
+        let ents = &self.entries[cb.start..cb.end];
         let r_max = ents[ents.len() - 1].1;
-        if d - r_max >= delta + EPS {
-            return 0;
-        }
-        let sure_in = ents.partition_point(|e| e.1 < delta - d - EPS);
-        let sure_out_low = ents.partition_point(|e| e.1 <= d - delta - EPS);
-        let sure_out_high = ents.partition_point(|e| e.1 < d + delta + EPS);
-        let mut n = sure_in as u32;
-        for q in sure_in.max(sure_out_low)..sure_out_high {
-            if dist2(x, &self.sorted[cell.start + q]) < d2 {
-                n += 1;
+        for p in ca.start..ca.end {
+            let x = &self.sorted[p];
+            let d = dist2(x, &cb.centroid).sqrt();
+            if d - r_max >= delta + EPS {
+                continue;
+            }
+            let first = if a == b { p - cb.start + 1 } else { 0 };
+            let sure_in = ents.partition_point(|e| e.1 < delta - d - EPS);
+            let sure_out_low = ents.partition_point(|e| e.1 <= d - delta - EPS);
+            let sure_out_high = ents.partition_point(|e| e.1 < d + delta + EPS);
+            if sure_in > first {
+                self.local[p] += (sure_in - first) as u32;
+                self.diff[cb.start + first] += 1;
+                self.diff[cb.start + sure_in] -= 1;
+            }
+            for q in sure_in.max(sure_out_low).max(first)..sure_out_high {
+                if dist2(x, &self.sorted[cb.start + q]) < d2 {
+                    self.local[p] += 1;
+                    self.local[cb.start + q] += 1;
+                }
             }
         }
-        n
     }
 }
 

@@ -32,9 +32,11 @@ mod detector;
 mod error;
 mod grid;
 pub mod index;
+mod tracker;
 mod types;
 
 pub use config::DetectConfig;
 pub use detector::Detector;
 pub use error::{DetectError, Result};
+pub use tracker::{Association, Track, Tracker, TrackerConfig, TrackerStats};
 pub use types::{Candidate, DetectStats, Detection, DetectionClass};

@@ -1,0 +1,64 @@
+//! After warm-up, `Detector::detect` allocates nothing: a counting global allocator watches the hot call.
+
+#[path = "support/maps.rs"]
+mod maps;
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+struct Counting;
+static ALLOCS: AtomicUsize = AtomicUsize::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::SeqCst);
+        unsafe { System.alloc(l) }
+    }
+    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        unsafe { System.dealloc(p, l) }
+    }
+    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::SeqCst);
+        unsafe { System.realloc(p, l, n) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+#[test]
+fn detect_allocates_nothing_after_warm_up() {
+    use maps::*;
+    let proj = default_projector();
+    let frames: Vec<PerfectMaps> = (0..3)
+        .map(|s| {
+            let cars = random_cars(100 + s, 10);
+            let mut pts = Vec::new();
+            ground_points(&mut pts);
+            cars.iter().for_each(|c| surface_points(c, 0.05, &mut pts));
+            perfect_maps(&proj, &pts, &cars, &[])
+        })
+        .collect();
+    let mut det = velofcn_detect::Detector::new(Default::default()).unwrap();
+    for m in &frames {
+        det.detect(&m.map.data, m.map.rows, m.map.cols, &m.objectness, &m.boxes)
+            .unwrap();
+    }
+    // This test binary runs this one test, so no other thread allocates meanwhile.
+    let before = ALLOCS.load(Ordering::SeqCst);
+    let mut found = 0;
+    for m in frames.iter().rev() {
+        found += det
+            .detect(&m.map.data, m.map.rows, m.map.cols, &m.objectness, &m.boxes)
+            .unwrap()
+            .len();
+    }
+    let after = ALLOCS.load(Ordering::SeqCst);
+    assert!(found > 10);
+    assert_eq!(
+        after - before,
+        0,
+        "detect allocated {} times",
+        after - before
+    );
+}
