@@ -21,11 +21,11 @@ impl std::fmt::Debug for Bus {
     }
 }
 
-/// iceoryx2's own log output goes to stderr; keep it to warnings unless `IOX2_LOG_LEVEL` says
+/// iceoryx2's own log output goes to stderr; keep it to errors unless `IOX2_LOG_LEVEL` says
 /// otherwise.
 fn init_iceoryx_log() {
     static ONCE: std::sync::Once = std::sync::Once::new();
-    ONCE.call_once(|| set_log_level_from_env_or(LogLevel::Warn));
+    ONCE.call_once(|| set_log_level_from_env_or(LogLevel::Error));
 }
 
 impl Bus {

@@ -1,0 +1,277 @@
+//! Transport benchmark: one-way latency of a payload between two processes, iceoryx2 zero-copy
+//! against a copy through a Unix stream socket, measured in the same run.
+//!
+//! `velofcn-transport-bench [--iters N] [--period-us P] [--json FILE]`
+//!
+//! The parent fills each payload (in the loaned sample for iceoryx2, in a local buffer for the
+//! socket), stamps CLOCK_MONOTONIC, and hands it over; the child (this binary, re-executed)
+//! wakes (WaitSet / blocking read), checks the first and last element, and records
+//! `now - stamp`. Sizes: 256 KiB and 3 MiB.
+
+use std::io::{BufRead, BufReader, Read, Write};
+use std::os::unix::net::{UnixListener, UnixStream};
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+use anyhow::{Context, Result, bail};
+use hdrhistogram::Histogram;
+use velofcn_ipc::{Bus, MapPublisher, MapSubscriber, TopicQos, Waiter};
+use velofcn_msgs::FrameHeader;
+
+const SIZES: [usize; 2] = [256 * 1024, 3 * 1024 * 1024];
+const TOPIC: &str = "bench/transport";
+const STOP: u64 = u64::MAX;
+
+/// CLOCK_MONOTONIC via `clock_gettime` (same clock as the pipeline's stamps).
+fn now_ns() -> u64 {
+    #[repr(C)]
+    struct Ts {
+        s: i64,
+        ns: i64,
+    }
+    unsafe extern "C" {
+        fn clock_gettime(id: i32, tp: *mut Ts) -> i32;
+    }
+    let mut t = Ts { s: 0, ns: 0 };
+    // SAFETY: valid pointer to a 64-bit timespec; CLOCK_MONOTONIC = 1.
+    unsafe { clock_gettime(1, &mut t) };
+    t.s as u64 * 1_000_000_000 + t.ns as u64
+}
+
+fn arg(args: &[String], name: &str) -> Option<String> {
+    args.iter()
+        .position(|a| a == name)
+        .and_then(|i| args.get(i + 1).cloned())
+}
+
+fn main() -> Result<()> {
+    let args: Vec<String> = std::env::args().collect();
+    if let Some(kind) = arg(&args, "--child") {
+        let size: usize = arg(&args, "--size").context("--size")?.parse()?;
+        let target = arg(&args, "--target").context("--target")?;
+        return child(&kind, size, &target);
+    }
+    let iters: u64 = arg(&args, "--iters")
+        .map(|s| s.parse())
+        .transpose()?
+        .unwrap_or(300);
+    let period = Duration::from_micros(
+        arg(&args, "--period-us")
+            .map(|s| s.parse())
+            .transpose()?
+            .unwrap_or(3000),
+    );
+    let mut rows = Vec::new();
+    for size in SIZES {
+        let iox = run_iox(size, iters, period)?;
+        let uds = run_uds(size, iters, period)?;
+        rows.push((size, iox, uds));
+    }
+    println!(
+        "{:<10} {:<10} {:>7} {:>9} {:>9} {:>9}",
+        "payload", "transport", "n", "p50 us", "p99 us", "max us"
+    );
+    let mut json = Vec::new();
+    for (size, iox, uds) in &rows {
+        for (name, r) in [("iceoryx2", iox), ("uds-copy", uds)] {
+            println!(
+                "{:<10} {:<10} {:>7} {:>9.1} {:>9.1} {:>9.1}",
+                human(*size),
+                name,
+                r[0],
+                r[1],
+                r[2],
+                r[3]
+            );
+        }
+        println!(
+            "{:<10} ratio uds/iceoryx2: p50 {:.1}x  p99 {:.1}x",
+            human(*size),
+            uds[1] / iox[1],
+            uds[2] / iox[2]
+        );
+        json.push(serde_json_line(*size, iox, uds));
+    }
+    if let Some(path) = arg(&args, "--json") {
+        std::fs::write(&path, format!("[{}]\n", json.join(",")))?;
+    }
+    Ok(())
+}
+
+fn human(size: usize) -> String {
+    if size >= 1 << 20 {
+        format!("{} MiB", size >> 20)
+    } else {
+        format!("{} KiB", size >> 10)
+    }
+}
+
+fn serde_json_line(size: usize, iox: &[f64; 4], uds: &[f64; 4]) -> String {
+    format!(
+        "{{\"bytes\":{size},\"iceoryx2\":{{\"n\":{},\"p50_us\":{:.2},\"p99_us\":{:.2},\"max_us\":{:.2}}},\"uds\":{{\"n\":{},\"p50_us\":{:.2},\"p99_us\":{:.2},\"max_us\":{:.2}}}}}",
+        iox[0], iox[1], iox[2], iox[3], uds[0], uds[1], uds[2], uds[3]
+    )
+}
+
+/// Starts the child and waits for its "ready" line; returns the child and its stdout reader.
+fn spawn_child(
+    kind: &str,
+    size: usize,
+    target: &str,
+) -> Result<(std::process::Child, BufReader<std::process::ChildStdout>)> {
+    let mut child = Command::new(std::env::current_exe()?)
+        .args([
+            "--child",
+            kind,
+            "--size",
+            &size.to_string(),
+            "--target",
+            target,
+        ])
+        .stdout(Stdio::piped())
+        .spawn()?;
+    let mut out = BufReader::new(child.stdout.take().context("child stdout")?);
+    let mut line = String::new();
+    out.read_line(&mut line)?;
+    if line.trim() != "ready" {
+        bail!("child said {line:?}");
+    }
+    Ok((child, out))
+}
+
+fn finish(
+    mut child: std::process::Child,
+    mut out: BufReader<std::process::ChildStdout>,
+) -> Result<[f64; 4]> {
+    let mut line = String::new();
+    out.read_line(&mut line)?;
+    child.wait()?;
+    let v: Vec<f64> = line
+        .split_whitespace()
+        .map(|s| s.parse())
+        .collect::<Result<_, _>>()?;
+    if v.len() != 4 {
+        bail!("child result {line:?}");
+    }
+    Ok([v[0], v[1], v[2], v[3]])
+}
+
+fn run_iox(size: usize, iters: u64, period: Duration) -> Result<[f64; 4]> {
+    let prefix = format!("velofcn_bench_{}/", std::process::id());
+    let qos = TopicQos {
+        max_subscribers: 1,
+        max_publishers: 1,
+        buffer_size: 4,
+        ..TopicQos::default()
+    };
+    let bus = Bus::new("bench_pub", &prefix)?;
+    let len = size / 4;
+    let mut publisher = MapPublisher::new(&bus, TOPIC, len, &qos)?;
+    let (child, out) = spawn_child("iox", size, &prefix)?;
+    for seq in 0..=iters {
+        let seq = if seq == iters { STOP } else { seq };
+        let mut loan = publisher.loan()?;
+        let (h, data) = loan.parts_mut();
+        data[0] = seq as f32;
+        data[len - 1] = seq as f32;
+        *h = FrameHeader::new(seq, 0, (len / 1024) as u32, 1024, 1);
+        h.sensor_stamp_ns = now_ns();
+        publisher.send(loan)?;
+        std::thread::sleep(period);
+    }
+    finish(child, out)
+}
+
+fn run_uds(size: usize, iters: u64, period: Duration) -> Result<[f64; 4]> {
+    let path = std::env::temp_dir().join(format!("velofcn_bench_{}.sock", std::process::id()));
+    let _ = std::fs::remove_file(&path);
+    let listener = UnixListener::bind(&path)?;
+    let (child, out) = spawn_child("uds", size, path.to_str().context("path")?)?;
+    let (mut stream, _) = listener.accept()?;
+    let mut buf = vec![0u8; 16 + size];
+    for seq in 0..=iters {
+        let seq = if seq == iters { STOP } else { seq };
+        let v = (seq as f32).to_le_bytes();
+        buf[16..20].copy_from_slice(&v);
+        buf[16 + size - 4..].copy_from_slice(&v);
+        buf[0..8].copy_from_slice(&seq.to_le_bytes());
+        buf[8..16].copy_from_slice(&now_ns().to_le_bytes());
+        stream.write_all(&buf)?;
+        std::thread::sleep(period);
+    }
+    let r = finish(child, out);
+    let _ = std::fs::remove_file(&path);
+    r
+}
+
+fn child(kind: &str, size: usize, target: &str) -> Result<()> {
+    let mut hist = Histogram::<u64>::new_with_bounds(1, 10_000_000_000, 3)?;
+    let mut stdout = std::io::stdout();
+    let record = |hist: &mut Histogram<u64>, stamp: u64| {
+        hist.saturating_record(now_ns().saturating_sub(stamp).max(1));
+    };
+    match kind {
+        "iox" => {
+            let qos = TopicQos {
+                max_subscribers: 1,
+                max_publishers: 1,
+                buffer_size: 4,
+                ..TopicQos::default()
+            };
+            let bus = Bus::new("bench_sub", target)?;
+            let mut sub = MapSubscriber::new(&bus, TOPIC, 1, &qos)?;
+            let waiter = Waiter::new()?;
+            let mut woke = [false];
+            writeln!(stdout, "ready")?;
+            stdout.flush()?;
+            'outer: loop {
+                waiter.wait_into(&[&sub], Duration::from_secs(5), &mut woke)?;
+                while let Some(s) = sub.receive()? {
+                    let (h, d) = (s.header(), s.data());
+                    let stamp = h.sensor_stamp_ns;
+                    if d[0] != h.seq as f32 || d[d.len() - 1] != h.seq as f32 {
+                        bail!("payload mismatch at seq {}", h.seq);
+                    }
+                    if h.seq == STOP {
+                        break 'outer;
+                    }
+                    record(&mut hist, stamp);
+                }
+                if !woke[0] {
+                    bail!("no sample within 5 s");
+                }
+            }
+        }
+        "uds" => {
+            let mut stream = UnixStream::connect(target)?;
+            writeln!(stdout, "ready")?;
+            stdout.flush()?;
+            let mut buf = vec![0u8; 16 + size];
+            loop {
+                stream.read_exact(&mut buf)?;
+                let seq = u64::from_le_bytes(buf[0..8].try_into()?);
+                let stamp = u64::from_le_bytes(buf[8..16].try_into()?);
+                let first = f32::from_le_bytes(buf[16..20].try_into()?);
+                let last = f32::from_le_bytes(buf[16 + size - 4..].try_into()?);
+                if first != seq as f32 || last != seq as f32 {
+                    bail!("payload mismatch at seq {seq}");
+                }
+                if seq == STOP {
+                    break;
+                }
+                record(&mut hist, stamp);
+            }
+        }
+        k => bail!("unknown child kind {k}"),
+    }
+    let us = |q: f64| hist.value_at_quantile(q) as f64 / 1000.0;
+    writeln!(
+        stdout,
+        "{} {} {} {}",
+        hist.len(),
+        us(0.5),
+        us(0.99),
+        hist.max() as f64 / 1000.0
+    )?;
+    Ok(())
+}
