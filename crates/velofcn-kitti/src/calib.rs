@@ -258,3 +258,148 @@ fn push_sci(s: &mut String, v: f64) {
         None => s.push_str(&t),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// calib/000008.txt of the fixtures, byte for byte.
+    fn fixture_text() -> String {
+        let p = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/tests/fixtures/training/calib/000008.txt"
+        );
+        std::fs::read_to_string(p).unwrap()
+    }
+
+    #[test]
+    fn reads_the_fixture_and_writes_it_back_byte_for_byte() {
+        let text = fixture_text();
+        let c = Calib::parse(&text, Path::new("000008.txt")).unwrap();
+        assert_eq!(c.p2[(0, 0)], 721.5377);
+        assert_eq!(c.p2[(0, 3)], 44.85728);
+        assert_eq!(c.p2[(2, 3)], 2.745884e-3);
+        assert_eq!(c.r0_rect[(0, 1)], 9.83776e-3);
+        assert_eq!(c.r0_rect[(2, 2)], 0.9999631);
+        assert_eq!(c.tr_velo_to_cam[(2, 3)], -0.2717806);
+        assert_eq!(c.tr_imu_to_velo[(0, 3)], -0.8086759);
+        assert_eq!(c.to_text(), text);
+        assert_eq!(c, Calib::kitti_like());
+    }
+
+    #[test]
+    fn missing_final_empty_line_is_fine() {
+        let text = fixture_text();
+        let trimmed = text.trim_end();
+        assert!(!trimmed.ends_with('\n'));
+        let a = Calib::parse(trimmed, Path::new("a")).unwrap();
+        assert_eq!(a, Calib::parse(&text, Path::new("b")).unwrap());
+    }
+
+    #[test]
+    fn tracking_aliases_are_accepted() {
+        let text = fixture_text()
+            .replace("R0_rect:", "R_rect:")
+            .replace("Tr_velo_to_cam:", "Tr_velo_cam:")
+            .replace("Tr_imu_to_velo:", "Tr_imu_velo:");
+        assert_eq!(
+            Calib::parse(&text, Path::new("t")).unwrap(),
+            Calib::kitti_like()
+        );
+    }
+
+    #[test]
+    fn malformed_values_name_line_and_field() {
+        let text = fixture_text();
+        let bad = text.replacen(
+            "1.728540000000e+02 2.163791000000e-01",
+            "1.728540000000e+02 oops",
+            1,
+        );
+        match Calib::parse(&bad, Path::new("c.txt")) {
+            Err(KittiError::Parse {
+                path, line, field, ..
+            }) => {
+                assert_eq!((path.as_path(), line), (Path::new("c.txt"), 3));
+                assert_eq!(field, "P2[7]");
+            }
+            other => panic!("{other:?}"),
+        }
+        let short: String = text
+            .lines()
+            .map(|l| {
+                if l.starts_with("R0_rect") {
+                    "R0_rect: 1 0 0 0 1 0 0 0".to_string()
+                } else {
+                    l.to_string()
+                }
+            })
+            .collect::<Vec<_>>()
+            .join("\n");
+        match Calib::parse(&short, Path::new("c.txt")) {
+            Err(KittiError::Parse { line, field, .. }) => {
+                assert_eq!((line, field.as_str()), (5, "R0_rect"))
+            }
+            other => panic!("{other:?}"),
+        }
+        let no_colon = text.replacen("P0:", "P0", 1);
+        assert!(matches!(
+            Calib::parse(&no_colon, Path::new("c.txt")),
+            Err(KittiError::Parse { line: 1, .. })
+        ));
+        let nan = text.replacen("P3: 7.215377000000e+02", "P3: NaN", 1);
+        assert!(matches!(
+            Calib::parse(&nan, Path::new("c.txt")),
+            Err(KittiError::Parse { line: 4, .. })
+        ));
+    }
+
+    #[test]
+    fn missing_matrix_is_named() {
+        let text: String = fixture_text()
+            .lines()
+            .filter(|l| !l.starts_with("Tr_velo_to_cam"))
+            .map(|l| format!("{l}\n"))
+            .collect();
+        match Calib::parse(&text, Path::new("c.txt")) {
+            Err(KittiError::MissingKey { key, .. }) => assert_eq!(key, "Tr_velo_to_cam"),
+            other => panic!("{other:?}"),
+        }
+        assert!(matches!(
+            Calib::read("/nonexistent/velofcn/calib.txt"),
+            Err(KittiError::Missing { .. })
+        ));
+    }
+
+    proptest! {
+        #[test]
+        fn write_read_round_trip(vals in proptest::collection::vec(-1e4f64..1e4, 81)) {
+            let mut c = Calib::kitti_like();
+            let mut it = vals.iter().copied();
+            for m in [&mut c.p0, &mut c.p1, &mut c.p2, &mut c.p3, &mut c.tr_velo_to_cam, &mut c.tr_imu_to_velo] {
+                for v in m.iter_mut() {
+                    *v = it.next().unwrap();
+                }
+            }
+            for v in c.r0_rect.iter_mut() {
+                *v = it.next().unwrap();
+            }
+            let dir = std::env::temp_dir().join(format!("velofcn-kitti-calib-{}", std::process::id()));
+            std::fs::create_dir_all(&dir).unwrap();
+            let path = dir.join("c.txt");
+            c.write(&path).unwrap();
+            let back = Calib::read(&path).unwrap();
+            // %.12e keeps 13 significant digits.
+            let pairs = c.p0.iter().chain(c.p1.iter()).chain(c.p2.iter()).chain(c.p3.iter())
+                .chain(c.r0_rect.iter()).chain(c.tr_velo_to_cam.iter()).chain(c.tr_imu_to_velo.iter())
+                .zip(back.p0.iter().chain(back.p1.iter()).chain(back.p2.iter()).chain(back.p3.iter())
+                .chain(back.r0_rect.iter()).chain(back.tr_velo_to_cam.iter()).chain(back.tr_imu_to_velo.iter()));
+            for (a, b) in pairs {
+                prop_assert!((a - b).abs() <= 1e-12 * a.abs().max(1e-300), "{a} vs {b}");
+            }
+            // A second write of what was read is byte-identical.
+            prop_assert_eq!(back.to_text(), c.to_text());
+        }
+    }
+}

@@ -175,3 +175,103 @@ impl Dataset {
         })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::label::{ObjectType, parse_label_line, write_labels};
+    use crate::velodyne::write_velodyne;
+
+    fn tree(name: &str, labels: bool) -> PathBuf {
+        let root =
+            std::env::temp_dir().join(format!("velofcn-kitti-ds-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        let mut subs = vec!["velodyne", "calib"];
+        if labels {
+            subs.push("label_2");
+        }
+        for s in subs {
+            std::fs::create_dir_all(root.join(s)).unwrap();
+        }
+        root
+    }
+
+    #[test]
+    fn lists_sorted_ids_and_reads_frames() {
+        let root = tree("ok", true);
+        let car = parse_label_line(
+            "Car 0.00 0 1.74 741.18 168.83 792.25 208.43 1.70 1.63 4.08 7.24 1.55 33.20 1.95",
+            Path::new("x"),
+            1,
+        )
+        .unwrap();
+        for (id, n) in [("000002", 3usize), ("000000", 0), ("000001", 1)] {
+            write_velodyne(
+                root.join(format!("velodyne/{id}.bin")),
+                &vec![[1.0, 2.0, 3.0, 0.5]; n],
+            )
+            .unwrap();
+            write_labels(root.join(format!("label_2/{id}.txt")), &vec![car; n]).unwrap();
+            Calib::kitti_like()
+                .write(root.join(format!("calib/{id}.txt")))
+                .unwrap();
+        }
+        std::fs::write(root.join("velodyne/readme.txt"), "not a scan").unwrap();
+        let ds = Dataset::open(&root).unwrap();
+        assert_eq!(ds.ids(), ["000000", "000001", "000002"]);
+        assert_eq!(ds.len(), 3);
+        let f = ds.frame("000002").unwrap();
+        assert_eq!(
+            (f.id.as_str(), f.points.len(), f.labels.len()),
+            ("000002", 3, 3)
+        );
+        assert_eq!(f.labels[0].kind, ObjectType::Car);
+        assert_eq!(f.calib, Calib::kitti_like());
+        assert!(ds.frame("000000").unwrap().points.is_empty());
+
+        std::fs::write(root.join("split.txt"), "000002\n\n000000\n").unwrap();
+        let ids = Dataset::read_id_list(root.join("split.txt")).unwrap();
+        assert_eq!(ids, ["000002", "000000"]);
+        let sub = ds.select(&ids).unwrap();
+        assert_eq!(sub.ids(), ["000002", "000000"]);
+        assert!(matches!(
+            ds.select(&["000009".to_string()]),
+            Err(KittiError::UnknownFrame { .. })
+        ));
+        std::fs::write(root.join("bad.txt"), "000002\n000000 000001\n").unwrap();
+        assert!(matches!(
+            Dataset::read_id_list(root.join("bad.txt")),
+            Err(KittiError::Parse { line: 2, .. })
+        ));
+
+        // A missing label file of a listed frame is an error naming it.
+        std::fs::remove_file(root.join("label_2/000001.txt")).unwrap();
+        match ds.frame("000001") {
+            Err(KittiError::Missing { path }) => assert!(path.ends_with("label_2/000001.txt")),
+            other => panic!("{other:?}"),
+        }
+        std::fs::remove_dir_all(&root).unwrap();
+    }
+
+    #[test]
+    fn trees_without_labels_or_velodyne() {
+        let root = tree("nolabels", false);
+        write_velodyne(root.join("velodyne/000005.bin"), &[[1.0, 0.0, 0.0, 0.0]]).unwrap();
+        Calib::kitti_like()
+            .write(root.join("calib/000005.txt"))
+            .unwrap();
+        let ds = Dataset::open(&root).unwrap();
+        assert!(!ds.has_labels());
+        assert!(ds.frame("000005").unwrap().labels.is_empty());
+        std::fs::remove_dir_all(root.join("velodyne")).unwrap();
+        assert!(matches!(
+            Dataset::open(&root),
+            Err(KittiError::NotADataset { .. })
+        ));
+        assert!(matches!(
+            Dataset::open(root.join("nowhere")),
+            Err(KittiError::Missing { .. })
+        ));
+        std::fs::remove_dir_all(&root).unwrap();
+    }
+}

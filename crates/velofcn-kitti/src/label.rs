@@ -91,7 +91,7 @@ pub struct Label {
     /// 0 fully visible, 1 partly occluded, 2 largely occluded, 3 unknown; [`Label::OCCLUDED_UNSET`] for the
     /// file's -1 (DontCare lines, results).
     pub occluded: u8,
-    /// Observation angle, -pi..pi: `rotation_y - atan2(x, z)` (see `Calib::box_to_label_fields`).
+    /// Observation angle, -pi..pi (see `Calib::box_to_label_fields` for how KITTI computes it).
     pub alpha: f64,
     /// 2D box in the left colour image: left, top, right, bottom, pixels.
     pub bbox: [f64; 4],
@@ -257,4 +257,161 @@ pub fn write_labels(path: impl AsRef<Path>, labels: &[Label]) -> Result<()> {
         s.push('\n');
     }
     write_file(path.as_ref(), s.as_bytes())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    const P: &str = "label_2/000008.txt";
+
+    fn parse(line: &str) -> Result<Label> {
+        parse_label_line(line, Path::new(P), 7)
+    }
+
+    fn field_of(e: KittiError) -> (usize, String) {
+        match e {
+            KittiError::Parse {
+                path, line, field, ..
+            } => {
+                assert_eq!(path, Path::new(P));
+                (line, field)
+            }
+            other => panic!("not a parse error: {other}"),
+        }
+    }
+
+    #[test]
+    fn reads_all_fifteen_columns() {
+        let l = parse(
+            "Car 0.88 3 -0.69 0.00 192.37 402.31 374.00 1.60 1.57 3.23 -2.70 1.74 3.68 -1.29",
+        )
+        .unwrap();
+        assert_eq!(l.kind, ObjectType::Car);
+        assert_eq!(l.truncated, 0.88);
+        assert_eq!(l.occluded, 3);
+        assert_eq!(l.alpha, -0.69);
+        assert_eq!(l.bbox, [0.0, 192.37, 402.31, 374.0]);
+        assert_eq!(l.dimensions, [1.6, 1.57, 3.23]);
+        assert_eq!(l.location, [-2.7, 1.74, 3.68]);
+        assert_eq!(l.rotation_y, -1.29);
+        assert_eq!(l.score, None);
+        assert!((l.bbox_height() - 181.63).abs() < 1e-9);
+    }
+
+    #[test]
+    fn dont_care_round_trips_with_minus_one_occlusion() {
+        let line = "DontCare -1 -1 -10 800.38 163.67 825.45 184.07 -1 -1 -1 -1000 -1000 -1000 -10";
+        let l = parse(line).unwrap();
+        assert_eq!(l.occluded, Label::OCCLUDED_UNSET);
+        let again = parse(&l.to_line()).unwrap();
+        assert_eq!(again, l);
+        assert!(l.to_line().starts_with("DontCare -1.00 -1 -10.00 800.38"));
+    }
+
+    #[test]
+    fn result_line_has_sixteen_columns_and_score() {
+        let line = "Car -1 -1 -1.65 884.52 178.31 956.41 240.18 1.59 1.59 2.47 8.48 1.75 19.96 -1.25 0.9731";
+        let l = parse(line).unwrap();
+        assert_eq!(l.score, Some(0.9731));
+        let out = l.to_line();
+        assert_eq!(out.split_whitespace().count(), 16);
+        assert_eq!(
+            out,
+            "Car -1.00 -1 -1.65 884.52 178.31 956.41 240.18 1.59 1.59 2.47 8.48 1.75 19.96 -1.25 0.9731"
+        );
+    }
+
+    #[test]
+    fn malformed_lines_name_line_and_field() {
+        let ok = "Car 0.00 0 1.74 741.18 168.83 792.25 208.43 1.70 1.63 4.08 7.24 1.55 33.20 1.95";
+        let cases = [
+            (ok.replace("Car", "Bus"), "type"),
+            (ok.replace(" 0 1.74", " 7 1.74"), "occluded"),
+            (ok.replace(" 0 1.74", " 0.5 1.74"), "occluded"),
+            (ok.replace("792.25", "79x.25"), "bbox_right"),
+            (ok.replace("33.20", "nan"), "z"),
+            (ok.replace("1.63", "inf"), "width"),
+            (ok.replace(" 1.95", ""), "rotation_y"),
+            (format!("{ok} 0.5 9"), "line"),
+        ];
+        for (line, want) in cases {
+            let (lineno, field) = field_of(parse(&line).unwrap_err());
+            assert_eq!(lineno, 7);
+            assert_eq!(field, want, "{line}");
+        }
+    }
+
+    #[test]
+    fn file_errors_carry_the_path_and_the_real_line_number() {
+        let text = "\nCar 0 0 0 0 0 1 1 1 1 1 0 0 5 0\n\nCar 0 0 0 0 0 1 1 1 1 1 0 0 5\n";
+        let err = parse_labels(text, Path::new(P)).unwrap_err();
+        assert_eq!(field_of(err), (4, "rotation_y".to_string()));
+        let dir = std::env::temp_dir().join(format!("velofcn-kitti-labels-{}", std::process::id()));
+        let missing = dir.join("nope.txt");
+        match read_labels(&missing) {
+            Err(KittiError::Missing { path }) => assert_eq!(path, missing),
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn object_type_names_round_trip() {
+        for t in ObjectType::ALL {
+            assert_eq!(t.as_str().parse::<ObjectType>(), Ok(t));
+            assert_eq!(t.as_str().to_ascii_lowercase().parse::<ObjectType>(), Ok(t));
+        }
+        assert_eq!("Person_sitting".parse(), Ok(ObjectType::PersonSitting));
+        assert!("Bus".parse::<ObjectType>().is_err());
+    }
+
+    #[test]
+    fn write_then_read_a_file() {
+        let dir = std::env::temp_dir().join(format!("velofcn-kitti-wl-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("000001.txt");
+        let a = parse(
+            "Van 0.10 1 -1.57 599.41 156.40 629.75 189.25 2.85 2.63 5.34 0.47 1.49 69.44 -1.56",
+        )
+        .unwrap();
+        let b = Label {
+            score: Some(0.25),
+            ..a
+        };
+        write_labels(&path, &[a, b]).unwrap();
+        assert_eq!(read_labels(&path).unwrap(), vec![a, b]);
+        write_labels(&path, &[]).unwrap();
+        assert!(read_labels(&path).unwrap().is_empty());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// A value on the two-decimal grid that the writer keeps exactly.
+    fn cents(lo: i64, hi: i64) -> impl Strategy<Value = f64> {
+        (lo..hi).prop_map(|c| c as f64 / 100.0)
+    }
+
+    proptest! {
+        #[test]
+        fn label_line_round_trip(
+            kind in 0usize..9,
+            truncated in cents(0, 100),
+            occluded in prop_oneof![Just(Label::OCCLUDED_UNSET), 0u8..4],
+            alpha in cents(-314, 315),
+            bbox in proptest::array::uniform4(cents(0, 124_200)),
+            dims in proptest::array::uniform3(cents(1, 2000)),
+            loc in proptest::array::uniform3(cents(-10_000, 10_000)),
+            ry in cents(-314, 315),
+            score in proptest::option::of((0i64..10_000).prop_map(|s| s as f64 / 10_000.0)),
+        ) {
+            let l = Label {
+                kind: ObjectType::ALL[kind], truncated, occluded, alpha, bbox,
+                dimensions: dims, location: loc, rotation_y: ry, score,
+            };
+            let line = l.to_line();
+            prop_assert_eq!(line.split_whitespace().count(), if score.is_some() { 16 } else { 15 });
+            let back = parse(&line).unwrap();
+            prop_assert_eq!(back, l);
+        }
+    }
 }
