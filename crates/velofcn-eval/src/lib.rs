@@ -26,6 +26,7 @@
 #![warn(missing_docs)]
 
 pub mod devkit;
+mod kitti;
 mod object;
 mod overlap;
 pub mod plot;
@@ -33,6 +34,7 @@ mod read;
 mod report;
 
 pub use devkit::{Difficulty, N_SAMPLE_PTS, average_precision, get_thresholds};
+pub use kitti::result_label;
 pub use object::{Kind, Object};
 pub use overlap::{Criterion, Metric, image_overlap, overlap};
 pub use read::{parse_object_line, read_objects};

@@ -14,8 +14,10 @@
 //!   front edge.
 
 mod canvas;
+mod fig1;
 
 pub use canvas::{Canvas, Rgb, ramp};
+pub use fig1::{DEPTH_FAR_M, Fig1, write_fig1};
 
 use crate::{EvalError, N_SAMPLE_PTS};
 use std::path::Path;

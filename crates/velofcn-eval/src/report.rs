@@ -186,6 +186,26 @@ impl Report {
         std::fs::write(path, text).map_err(|e| EvalError::io(path, e))
     }
 
+    /// Writes one precision-recall PNG per metric and minimum overlap, `pr_{metric}_{overlap}.png` (for example
+    /// `pr_bev_0.7.png`), Easy / Moderate / Hard in the colours of [`crate::plot`]; returns the paths.
+    pub fn write_pr_curves(&self, dir: &Path) -> Result<Vec<std::path::PathBuf>, EvalError> {
+        use crate::plot::{EASY, HARD, MODERATE, pr_curve_png};
+        let mut out = Vec::new();
+        for m in &self.results {
+            let path = dir.join(format!("pr_{}_{:.1}.png", m.metric.name(), m.min_overlap));
+            let colors = [EASY, MODERATE, HARD];
+            let curves: Vec<(&[f64], crate::plot::Rgb)> = m
+                .difficulties
+                .iter()
+                .zip(colors)
+                .map(|(d, c)| (d.precision.as_slice(), c))
+                .collect();
+            pr_curve_png(&path, &curves)?;
+            out.push(path);
+        }
+        Ok(out)
+    }
+
     /// A plain-text table: one line per metric and overlap, AP11 / AP40 (and AOS) per difficulty with the
     /// ground-truth and detection counts, then the Moderate recalls.
     pub fn table(&self) -> String {
