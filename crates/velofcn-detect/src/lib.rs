@@ -32,11 +32,13 @@ mod detector;
 mod error;
 mod grid;
 pub mod index;
+mod kitti;
 mod tracker;
 mod types;
 
 pub use config::DetectConfig;
 pub use detector::Detector;
 pub use error::{DetectError, Result};
+pub use kitti::{detection_to_kitti_label, detections_to_kitti_labels};
 pub use tracker::{Association, Track, Tracker, TrackerConfig, TrackerStats};
 pub use types::{Candidate, DetectStats, Detection, DetectionClass};
