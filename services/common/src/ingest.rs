@@ -1,0 +1,198 @@
+//! ingest: reads scans (simulator stream or KITTI tree), projects them (eq. 1) straight into
+//! loaned `velofcn/point_map` samples, paced at `source.rate_hz`.
+
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result};
+use velofcn_geom::Projector;
+use velofcn_ipc::{Bus, MapPublisher};
+use velofcn_msgs::{
+    FrameHeader, POINT_MAP_PLANES, Stage, StageStamp, StageStats, point_map_len, topics,
+};
+use velofcn_trace::{monotonic_ns, process_cpu_ns};
+
+use crate::config::{PipelineConfig, SourceKind};
+use crate::runtime::{StageEnv, setup, stopping};
+
+enum Source {
+    Sim {
+        seq: velofcn_sim::SequenceSim,
+        frame: velofcn_sim::SimFrame,
+    },
+    Kitti {
+        dataset: velofcn_kitti::Dataset,
+        next: usize,
+        repeat: bool,
+        points: Vec<[f32; 4]>,
+    },
+}
+
+impl Source {
+    fn open(c: &PipelineConfig) -> Result<Self> {
+        Ok(match c.source.kind {
+            SourceKind::Sim => {
+                let sim =
+                    velofcn_sim::Simulator::new(velofcn_sim::SimConfig::default(), c.source.seed)?;
+                Source::Sim {
+                    seq: sim.sequence(c.source.sequence),
+                    frame: velofcn_sim::SimFrame::default(),
+                }
+            }
+            SourceKind::Kitti => {
+                let dir = c
+                    .source
+                    .kitti_dir
+                    .as_ref()
+                    .context("source.kind = kitti needs source.kitti_dir")?;
+                let dataset = velofcn_kitti::Dataset::open(dir)?;
+                anyhow::ensure!(!dataset.is_empty(), "{}: no velodyne scans", dir.display());
+                Source::Kitti {
+                    dataset,
+                    next: 0,
+                    repeat: c.source.repeat,
+                    points: Vec::new(),
+                }
+            }
+        })
+    }
+
+    /// The next scan, or `None` at the end of a non-repeating tree.
+    fn next(&mut self, k: u64) -> Result<Option<&[[f32; 4]]>> {
+        match self {
+            Source::Sim { seq, frame } => {
+                seq.frame_into(k, frame);
+                Ok(Some(&frame.points))
+            }
+            Source::Kitti {
+                dataset,
+                next,
+                repeat,
+                points,
+            } => {
+                if *next >= dataset.len() {
+                    if !*repeat {
+                        return Ok(None);
+                    }
+                    *next = 0;
+                }
+                let id = dataset.ids()[*next].clone();
+                *next += 1;
+                *points = velofcn_kitti::read_velodyne(dataset.velodyne_path(&id))?;
+                Ok(Some(points))
+            }
+        }
+    }
+}
+
+/// `velofcn-ingest`'s main.
+pub fn main() -> Result<()> {
+    let (env, _threads) = setup("ingest", |c| &c.process.ingest)?;
+    run(&env)
+}
+
+/// The ingest loop until Ctrl-C or `source.frames` frames.
+pub fn run(env: &StageEnv) -> Result<()> {
+    let c = &env.config;
+    let projector = Projector::new(c.projection)?;
+    let (rows, cols) = (projector.rows(), projector.cols());
+    let bus = Bus::new("velofcn_ingest", &c.ipc.prefix)?;
+    let mut publisher = MapPublisher::new(
+        &bus,
+        topics::POINT_MAP,
+        point_map_len(rows, cols),
+        &c.ipc.point_map,
+    )?;
+    let mut source = Source::open(c)?;
+    let period = (c.source.rate_hz > 0.0).then(|| Duration::from_secs_f64(1.0 / c.source.rate_hz));
+    let pid = std::process::id();
+    let mut next_tick = Instant::now();
+    let mut last_cleanup = Instant::now();
+    let mut seq = 0u64;
+    tracing::info!(
+        rows,
+        cols,
+        rate_hz = c.source.rate_hz,
+        frames = c.source.frames,
+        "ingest running"
+    );
+    while !stopping(&env.stop) && (c.source.frames == 0 || seq < c.source.frames) {
+        let span = tracing::info_span!("ingest", seq).entered();
+        let Some(points) = source.next(seq)? else {
+            break;
+        };
+        let sensor_ns = monotonic_ns();
+        match publisher.loan() {
+            Ok(mut loan) => {
+                let (h, data) = loan.parts_mut();
+                let stats = projector.project_into(points, data)?;
+                *h = FrameHeader::new(
+                    seq,
+                    sensor_ns,
+                    rows as u32,
+                    cols as u32,
+                    POINT_MAP_PLANES as u32,
+                );
+                let p = publisher.stats();
+                h.stats[Stage::Ingest.index()] = StageStats {
+                    pid,
+                    generation: env.generation,
+                    cpu_ns: process_cpu_ns(),
+                    received: seq + 1,
+                    dropped_in: 0,
+                    rejected: 0,
+                    published: p.published + 1,
+                    dropped_out: p.failed + p.undelivered,
+                };
+                h.stamps[Stage::Ingest.index()] = StageStamp {
+                    start_ns: sensor_ns,
+                    end_ns: monotonic_ns(),
+                };
+                let receivers = publisher.send(loan)?;
+                tracing::debug!(
+                    seq,
+                    kept = stats.kept,
+                    points = stats.points,
+                    receivers,
+                    "published point map"
+                );
+            }
+            Err(e) => tracing::warn!(seq, error = %e, "frame dropped: no sample to loan"),
+        }
+        drop(span);
+        seq += 1;
+        if last_cleanup.elapsed() > Duration::from_secs(1) {
+            bus.cleanup_dead_nodes();
+            last_cleanup = Instant::now();
+        }
+        if let Some(p) = period {
+            next_tick += p;
+            let now = Instant::now();
+            if next_tick > now {
+                sleep_interruptible(next_tick - now, &env.stop);
+            } else {
+                next_tick = now; // behind: do not burst to catch up
+            }
+        }
+    }
+    let p = publisher.stats();
+    tracing::info!(
+        frames = seq,
+        published = p.published,
+        undelivered = p.undelivered,
+        failed = p.failed,
+        "ingest stopped"
+    );
+    Ok(())
+}
+
+/// Sleeps `d`, waking early when the stop flag is set (checked every 50 ms).
+fn sleep_interruptible(d: Duration, stop: &std::sync::atomic::AtomicBool) {
+    let end = Instant::now() + d;
+    while !stopping(stop) {
+        let now = Instant::now();
+        if now >= end {
+            break;
+        }
+        std::thread::sleep((end - now).min(Duration::from_millis(50)));
+    }
+}
