@@ -5,6 +5,7 @@ use crate::picture::{PlaneStyle, RgbImage, Transfer};
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use std::collections::BTreeMap;
+use std::io::Write;
 use std::path::{Path, PathBuf};
 use velofcn_geom::{Plane, PointMapRef, ProjectionStats, Projector, ProjectorConfig};
 use velofcn_kitti::{Dataset, KittiError, ObjectType, read_labels, read_velodyne};
@@ -160,8 +161,28 @@ fn class_list(counts: &BTreeMap<ObjectType, usize>) -> String {
         .join(", ")
 }
 
-/// Runs `velofcn inspect`.
-pub fn run(args: InspectArgs) -> Result<()> {
+/// What `inspect` found, over all frames.
+#[derive(Debug, Default)]
+pub struct Summary {
+    /// Scans read.
+    pub frames: usize,
+    /// Points in them.
+    pub points: usize,
+    /// Points with a NaN or infinite value (kept by the reader, skipped by the projection).
+    pub non_finite: usize,
+    /// Points kept in the point maps (one a cell).
+    pub in_map: usize,
+    /// Labels by class.
+    pub labels: BTreeMap<ObjectType, usize>,
+    /// Files that could not be read.
+    pub errors: usize,
+    /// The pictures written.
+    pub pngs: Vec<PathBuf>,
+}
+
+/// Inspects everything `args.path` names, writing the report to `out`. Unreadable files are reported and counted
+/// in [`Summary::errors`]; only a PATH that names nothing readable, or a failure to write, is an error here.
+pub fn inspect(args: &InspectArgs, out: &mut impl Write) -> Result<Summary> {
     let items = items(&args.path)?;
     let projector = Projector::new(ProjectorConfig::default())?;
     let (rows, cols) = (projector.rows(), projector.cols());
@@ -171,11 +192,12 @@ pub fn run(args: InspectArgs) -> Result<()> {
         std::fs::create_dir_all(&args.png)
             .with_context(|| format!("creating {}", args.png.display()))?;
     }
-    println!("{} frame(s) in {}", items.len(), args.path.display());
-    println!(
+    writeln!(out, "{} frame(s) in {}", items.len(), args.path.display())?;
+    writeln!(
+        out,
         "{:<10} {:>8} {:>6} {:>24} {:>7}  labels",
         "frame", "points", "NaN", "range min/med/max (m)", "in map"
-    );
+    )?;
     // One fixed scale for every frame, so pictures compare: log-spaced from 2 m (blue) to 80 m (red).
     let d_style = PlaneStyle {
         range: Some((2.0, 80.0)),
@@ -183,15 +205,13 @@ pub fn run(args: InspectArgs) -> Result<()> {
         ..PlaneStyle::default()
     };
     let mut scratch = Vec::new();
-    let (mut frames, mut points, mut non_finite, mut in_map, mut errors) = (0usize, 0, 0, 0, 0);
-    let mut totals: BTreeMap<ObjectType, usize> = BTreeMap::new();
-    let mut pngs = Vec::new();
+    let mut sum = Summary::default();
     for item in &items {
         let pts = match read_velodyne(&item.bin) {
             Ok(p) => p,
             Err(e) => {
-                println!("{:<10} error: {e}", item.id);
-                errors += 1;
+                writeln!(out, "{:<10} error: {e}", item.id)?;
+                sum.errors += 1;
                 continue;
             }
         };
@@ -204,8 +224,8 @@ pub fn run(args: InspectArgs) -> Result<()> {
                     }
                 }
                 Err(e) => {
-                    println!("{:<10} error: {e}", item.id);
-                    errors += 1;
+                    writeln!(out, "{:<10} error: {e}", item.id)?;
+                    sum.errors += 1;
                 }
             }
         }
@@ -218,7 +238,8 @@ pub fn run(args: InspectArgs) -> Result<()> {
             Some((a, m, b)) => format!("{a:.2} / {m:.2} / {b:.2}"),
             None => "- (no finite points)".into(),
         };
-        println!(
+        writeln!(
+            out,
             "{:<10} {:>8} {:>6} {:>24} {:>7}  {}",
             item.id,
             pts.len(),
@@ -226,8 +247,8 @@ pub fn run(args: InspectArgs) -> Result<()> {
             range,
             st.kept,
             class_list(&counts)
-        );
-        if write_png && pngs.len() < args.png_limit {
+        )?;
+        if write_png && sum.pngs.len() < args.png_limit {
             let view = PointMapRef::new(rows, cols, &map)?;
             let img = RgbImage::from_plane(
                 view.plane(Plane::D),
@@ -236,36 +257,45 @@ pub fn run(args: InspectArgs) -> Result<()> {
                 Some(view.plane(Plane::Mask)),
                 &d_style,
             )?;
-            let out = args.png.join(format!("{}_d.png", item.id));
-            img.scaled(args.scale.0, args.scale.1).save_png(&out)?;
-            pngs.push(out);
+            let path = args.png.join(format!("{}_d.png", item.id));
+            img.scaled(args.scale.0, args.scale.1).save_png(&path)?;
+            sum.pngs.push(path);
         }
-        frames += 1;
-        points += pts.len();
-        non_finite += bad;
-        in_map += st.kept;
+        sum.frames += 1;
+        sum.points += pts.len();
+        sum.non_finite += bad;
+        sum.in_map += st.kept;
         for (k, n) in counts {
-            *totals.entry(k).or_insert(0) += n;
+            *sum.labels.entry(k).or_insert(0) += n;
         }
     }
-    let cars = totals.get(&ObjectType::Car).copied().unwrap_or(0);
-    println!(
-        "total: {frames} frames, {points} points, {non_finite} non-finite, {in_map} in the point map; \
-         {cars} Cars; labels: {}",
-        class_list(&totals)
-    );
-    if let (Some(first), true) = (pngs.first(), write_png) {
-        println!(
-            "wrote {} point-map picture(s) ({}x{} cells, d channel) to {}, e.g. {}",
-            pngs.len(),
-            rows,
-            cols,
+    let cars = sum.labels.get(&ObjectType::Car).copied().unwrap_or(0);
+    writeln!(
+        out,
+        "total: {} frames, {} points, {} non-finite, {} in the point map; {cars} Cars; labels: {}",
+        sum.frames,
+        sum.points,
+        sum.non_finite,
+        sum.in_map,
+        class_list(&sum.labels)
+    )?;
+    if let Some(first) = sum.pngs.first() {
+        writeln!(
+            out,
+            "wrote {} point-map picture(s) ({rows}x{cols} cells, d channel) to {}, e.g. {}",
+            sum.pngs.len(),
             args.png.display(),
             first.display()
-        );
+        )?;
     }
-    if errors > 0 {
-        bail!("{errors} file(s) could not be read (see above)");
+    Ok(sum)
+}
+
+/// Runs `velofcn inspect`: the report on stdout; fails when any file could not be read.
+pub fn run(args: InspectArgs) -> Result<()> {
+    let sum = inspect(&args, &mut std::io::stdout().lock())?;
+    if sum.errors > 0 {
+        bail!("{} file(s) could not be read (see above)", sum.errors);
     }
     Ok(())
 }
@@ -273,6 +303,7 @@ pub fn run(args: InspectArgs) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use velofcn_kitti::write_velodyne;
 
     #[test]
     fn median_and_extremes_skip_non_finite_points() {
@@ -294,5 +325,77 @@ mod tests {
         assert_eq!(parse_scale("2,5"), Ok((2, 5)));
         assert!(parse_scale("0,5").is_err());
         assert!(parse_scale("3").is_err());
+    }
+
+    fn args(path: &Path, png: Option<&Path>) -> InspectArgs {
+        InspectArgs {
+            path: path.to_path_buf(),
+            png: png.map(Path::to_path_buf).unwrap_or_default(),
+            no_png: png.is_none(),
+            png_limit: 20,
+            scale: (1, 1),
+        }
+    }
+
+    #[test]
+    fn bad_input_is_reported_and_counted_never_a_panic() {
+        let root = std::env::temp_dir().join(format!("velofcn-inspect-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        for d in ["velodyne", "label_2", "calib"] {
+            std::fs::create_dir_all(root.join(d)).unwrap();
+        }
+        let v = |id: &str| root.join(format!("velodyne/{id}.bin"));
+        let l = |id: &str| root.join(format!("label_2/{id}.txt"));
+        let car =
+            "Car 0.00 0 1.74 741.18 168.83 792.25 208.43 1.70 1.63 4.08 7.24 1.55 33.20 1.95\n";
+        // 000000: 3 good points ahead (10 m and 20 m), one NaN and one Inf point; two Cars.
+        write_velodyne(
+            v("000000"),
+            &[
+                [10.0, 0.0, -1.0, 0.3],
+                [20.0, 1.0, -1.0, 0.3],
+                [10.0, -0.5, -1.0, 0.3],
+                [f32::NAN, 0.0, 0.0, 0.0],
+                [1.0, f32::INFINITY, 0.0, 0.0],
+            ],
+        )
+        .unwrap();
+        std::fs::write(l("000000"), format!("{car}{car}")).unwrap();
+        // 000001: an empty scan without labels.
+        write_velodyne(v("000001"), &[]).unwrap();
+        std::fs::write(l("000001"), "").unwrap();
+        // 000002: truncated scan; 000003: a malformed label line; 000004: no label file.
+        std::fs::write(v("000002"), [0u8; 20]).unwrap();
+        write_velodyne(v("000003"), &[[5.0, 0.0, 0.0, 0.0]]).unwrap();
+        std::fs::write(l("000003"), "Car 0 0 0 0 0 1 1 1 1 1 0 0 x 0\n").unwrap();
+        write_velodyne(v("000004"), &[[5.0, 0.0, 0.0, 0.0]]).unwrap();
+        let png = root.join("png");
+        let mut out = Vec::new();
+        let sum = inspect(&args(&root, Some(&png)), &mut out).unwrap();
+        let text = String::from_utf8(out).unwrap();
+        assert_eq!(sum.frames, 4, "{text}");
+        assert_eq!(sum.points, 7);
+        assert_eq!(sum.non_finite, 2);
+        assert_eq!(sum.in_map, 5);
+        assert_eq!(sum.labels.get(&ObjectType::Car), Some(&2));
+        assert_eq!(sum.errors, 3, "{text}");
+        assert!(
+            text.contains("000002.bin: 20 bytes is not a multiple of 16"),
+            "{text}"
+        );
+        assert!(text.contains("000003.txt:1: field `z`"), "{text}");
+        assert!(text.contains("label_2/000004.txt: no such file"), "{text}");
+        assert!(text.contains("- (no finite points)"), "{text}");
+        assert!(text.contains("total: 4 frames"), "{text}");
+        assert_eq!(sum.pngs.len(), 4);
+        assert!(sum.pngs.iter().all(|p| p.is_file()));
+        // One scan alone, and its folder, give the same counts for that scan.
+        let one = inspect(&args(&v("000000"), None), &mut Vec::new()).unwrap();
+        assert_eq!((one.frames, one.points, one.errors), (1, 5, 0));
+        assert_eq!(one.labels.get(&ObjectType::Car), Some(&2));
+        let dir = inspect(&args(&root.join("velodyne"), None), &mut Vec::new()).unwrap();
+        assert_eq!((dir.frames, dir.errors), (4, 3));
+        assert!(inspect(&args(&root.join("nowhere"), None), &mut Vec::new()).is_err());
+        std::fs::remove_dir_all(&root).unwrap();
     }
 }
