@@ -2,8 +2,10 @@
 //! `computeStatistics`, `getThresholds` and `eval_class`, for the class Car.
 //!
 //! The devkit's quirks are kept on purpose, because our numbers must equal its numbers on the same files:
-//! - a detection's height is truncated to an integer before the minimum-height test (`int32_t height`), the
-//!   ground truth's is not;
+//! - a detection's height is truncated to an integer before the minimum-height test (`int32_t height`,
+//!   ignored when `< MIN_HEIGHT`), the ground truth's is not and it is ignored when `<= MIN_HEIGHT` (so a car
+//!   exactly 40 px tall is not Easy; `cpp/evaluate_object.cpp` of the devkit as distributed, also what
+//!   kitti-object-eval-python does);
 //! - a detection below the minimum height is "ignored" whatever its class, and may still be matched (then it is
 //!   neither a true nor a false positive);
 //! - the recall thresholds come from the true positives' scores at the first pass, 41 recall samples,
@@ -25,11 +27,11 @@ const NO_DETECTION: f64 = -10_000_000.0;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Difficulty {
-    /// Box height >= 40 px, fully visible, truncation <= 0.15.
+    /// Box height > 40 px (the devkit ignores ground truth with `height <= 40`), fully visible, truncation <= 0.15.
     Easy,
-    /// Box height >= 25 px, at most partly occluded, truncation <= 0.30.
+    /// Box height > 25 px, at most partly occluded, truncation <= 0.30.
     Moderate,
-    /// Box height >= 25 px, at most largely occluded, truncation <= 0.50.
+    /// Box height > 25 px, at most largely occluded, truncation <= 0.50.
     Hard,
 }
 
@@ -96,7 +98,7 @@ pub(crate) fn clean_data(
         };
         let ignore = g.occluded > difficulty.max_occlusion()
             || g.truncated > difficulty.max_truncation()
-            || height < f64::from(difficulty.min_height());
+            || height <= f64::from(difficulty.min_height());
         if valid_class == 1 && !ignore {
             ignored_gt.push(0);
             *n_gt += 1;
@@ -379,8 +381,10 @@ pub fn eval_class(
     }
 }
 
-/// The devkit's AP sums (`saveAndPlotPlots`): `float` accumulation, then `sum / N * 100` in `float`, printed
-/// with `%f`. Returns (11-point AP over samples 0, 4, ..., 40; 40-point AP over samples 1..=40), in percent,
+/// AP from the 41 interpolated precisions. The devkit's `cpp/evaluate_object.cpp` writes those 41 values
+/// (`stats_car_detection*.txt`); its offline variant (`evaluate_object_3d_offline.cpp`) prints the AP from them
+/// with a `float` accumulation and `sum / N * 100` in `float`, formatted `%f`, which is followed here (it
+/// differs from a double-precision mean by at most a few 1e-6 percentage points). Returns (11-point AP over samples 0, 4, ..., 40; 40-point AP over samples 1..=40), in percent,
 /// rounded to the 6 decimals the devkit prints.
 pub fn average_precision(curve: &[f64; N_SAMPLE_PTS]) -> (f64, f64) {
     let mut s11 = 0.0f32;

@@ -120,10 +120,10 @@ fn detection_height_is_truncated_to_whole_pixels() {
     // Easy: threshold {0.5}, P = 1. Moderate: P = 1/2.
     assert_eq!(ap(&f, Metric::Image, Difficulty::Easy), (9.090909, 0.0));
     assert_eq!(ap(&f, Metric::Image, Difficulty::Moderate), (4.545455, 0.0));
-    // A ground truth of 39.9 px is not Easy (its height is not truncated, but 39.9 < 40 anyway) and one of
-    // exactly 40 px is.
+    // Ground truth is not truncated and needs more than the minimum: 40.01 px is Easy, exactly 40 px is not
+    // (the devkit's `height <= MIN_HEIGHT`).
     let mut tall = g;
-    tall.bbox[3] = 40.0;
+    tall.bbox[3] = 40.01;
     let c = eval_class(
         &[(vec![tall], vec![])],
         Metric::Image,
@@ -132,7 +132,7 @@ fn detection_height_is_truncated_to_whole_pixels() {
         true,
     );
     assert_eq!(c.n_gt, 1);
-    tall.bbox[3] = 39.9;
+    tall.bbox[3] = 40.0;
     let c = eval_class(
         &[(vec![tall], vec![])],
         Metric::Image,
