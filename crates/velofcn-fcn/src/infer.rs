@@ -37,6 +37,12 @@ impl InferenceContext {
         (self.fwd.batch, self.fwd.h, self.fwd.w)
     }
 
+    /// Wall time of each layer (in [`crate::LAYERS`] order) during the last forward, seconds; the softmax is
+    /// not included.
+    pub fn layer_times(&self) -> [f64; 8] {
+        self.fwd.times
+    }
+
     /// Runs the network on `input`, NCHW f32 `[batch, 2, h, w]` with channel 0 = `d` and channel 1 = `z`
     /// (metres; the config's `input_scale` is applied inside). GEMMs run with parallelism `par`.
     ///

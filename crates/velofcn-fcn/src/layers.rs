@@ -163,10 +163,43 @@ pub fn deconv_backward(
     }
 }
 
+/// `e^x` in f32 without libm (so the loops around it vectorize): Cody-Waite range reduction to
+/// `r in [-ln2/2, ln2/2]` and a degree-6 polynomial, relative error below 2e-7. Inputs are clamped to
+/// `[-87.3, 88.3]` (so tiny results are ~1e-38, not 0, and large ones stay finite); NaN gives NaN.
+#[inline]
+pub fn exp_f32(x: f32) -> f32 {
+    const ROUND: f32 = 12_582_912.0; // 1.5 * 2^23: adding and subtracting it rounds to the nearest integer.
+    let x = x.clamp(-87.3, 88.3);
+    let k = (x * std::f32::consts::LOG2_E + ROUND) - ROUND;
+    let r = x - k * 0.693_145_75 - k * 1.428_606_8e-6;
+    let p = 1.0
+        + r * (1.0
+            + r * (0.5
+                + r * (0.166_666_67
+                    + r * (0.041_666_668 + r * (0.008_333_452 + r * 0.001_388_89)))));
+    // `k as i32` is 0 for NaN, and then p is NaN.
+    p * f32::from_bits(((k as i32 + 127) as u32) << 23)
+}
+
 /// Softmax over the channels of a `[c, p]` buffer, `logits -> probs`. A NaN logit makes that pixel's
-/// probabilities NaN; +-inf logits give NaN or 0/1 as IEEE arithmetic dictates; never panics.
+/// probabilities NaN; never panics.
 pub fn softmax_channels(logits: &[f32], c: usize, probs: &mut [f32]) {
     let p = logits.len() / c;
+    if c == 2 {
+        let (l0, l1) = logits.split_at(p);
+        let (p0, p1) = probs.split_at_mut(p);
+        for (((&a, &b), q0), q1) in l0.iter().zip(l1).zip(p0.iter_mut()).zip(p1.iter_mut()) {
+            // With d = b - a: the larger class gets 1 / (1 + e^-|d|), the other e^-|d| / (1 + e^-|d|).
+            let d = b - a;
+            let e = exp_f32(-d.abs());
+            let hi = 1.0 / (1.0 + e);
+            let lo = e * hi;
+            let up = d >= 0.0;
+            *q1 = if up { hi } else { lo };
+            *q0 = if up { lo } else { hi };
+        }
+        return;
+    }
     for i in 0..p {
         let mut m = f32::NEG_INFINITY;
         for ch in 0..c {
@@ -174,7 +207,7 @@ pub fn softmax_channels(logits: &[f32], c: usize, probs: &mut [f32]) {
         }
         let mut sum = 0.0;
         for ch in 0..c {
-            let e = (logits[ch * p + i] - m).exp();
+            let e = exp_f32(logits[ch * p + i] - m);
             probs[ch * p + i] = e;
             sum += e;
         }
@@ -300,12 +333,16 @@ mod tests {
             plan.pad_in(&x[..split * plane], 0, &mut xp);
             plan.pad_in(&x[split * plane..], split, &mut xp);
             let mut tmp = vec![0.0; plan.tmp_len()];
-            let mut y = vec![f32::NAN; s.cout() * s.ho * s.wo];
-            plan.forward(&xp, &w, &b, act, &mut tmp, &mut y, Par::Seq);
-            close(&y, &want, 1e-5)?;
+            let mut wt = vec![0.0; plan.packed_len()];
+            plan.pack_weights(&w, &mut wt);
+            for par in [Par::Seq, Par::rayon(2)] {
+                let mut y = vec![f32::NAN; s.cout() * s.ho * s.wo];
+                plan.forward(&xp, &wt, &b, act, &mut tmp, &mut y, par);
+                close(&y, &want, 1e-5)?;
+            }
             let ga = ConvGeom::deconv_adjoint(&s);
             let mut col = vec![0.0; ga.col_rows() * ga.col_cols()];
-            let mut y2 = vec![f32::NAN; y.len()];
+            let mut y2 = vec![f32::NAN; want.len()];
             deconv_forward_col(&ga, &x, &w, &b, act, &mut col, &mut y2, Par::Seq);
             close(&y2, &want, 1e-5)?;
         }
@@ -352,6 +389,32 @@ mod tests {
                 check(&x, &dx, 0)?;
                 check(&w, &dw, 1)?;
                 check(&b, &db, 2)?;
+            }
+        }
+    }
+
+    #[test]
+    fn exp_is_accurate() {
+        for i in -8700..=8800 {
+            let x = i as f32 * 0.01;
+            let (got, want) = (exp_f32(x) as f64, (x as f64).exp());
+            assert!((got - want).abs() <= 3e-7 * want, "{x}: {got} vs {want}");
+        }
+        assert!(exp_f32(f32::NAN).is_nan());
+        assert!(exp_f32(-1e30) >= 0.0 && exp_f32(-1e30) < 1e-37);
+        assert!(exp_f32(f32::INFINITY).is_finite());
+    }
+
+    #[test]
+    fn softmax_matches_definition_for_3_channels() {
+        let logits = [1.0f32, 0.0, -2.0, 3.0, 0.5, 0.25];
+        let mut p = [0.0; 6];
+        softmax_channels(&logits, 3, &mut p);
+        for i in 0..2 {
+            let e: Vec<f64> = (0..3).map(|c| (logits[c * 2 + i] as f64).exp()).collect();
+            let s: f64 = e.iter().sum();
+            for c in 0..3 {
+                assert!((p[c * 2 + i] as f64 - e[c] / s).abs() < 1e-6);
             }
         }
     }

@@ -33,10 +33,13 @@ pub(crate) struct Forward {
     pub w: usize,
     pub shapes: [LayerShape; 8],
     pub acts: Vec<Vec<f32>>,
+    /// Wall time of each layer in the last run, seconds.
+    pub times: [f64; 8],
     plans: Vec<Option<DeconvPlan>>,
     xp: Vec<Vec<f32>>,
     col: Vec<f32>,
     tmp: Vec<f32>,
+    wt: Vec<f32>,
 }
 
 impl Forward {
@@ -67,6 +70,15 @@ impl Forward {
                 .max()
                 .unwrap_or(0)
         ];
+        let wt = vec![
+            0.0;
+            plans
+                .iter()
+                .flatten()
+                .map(DeconvPlan::packed_len)
+                .max()
+                .unwrap_or(0)
+        ];
         let col_len = LAYERS
             .iter()
             .zip(&shapes)
@@ -81,10 +93,12 @@ impl Forward {
             w,
             shapes,
             acts,
+            times: [0.0; 8],
             plans,
             xp,
             col: vec![0.0; col_len],
             tmp,
+            wt,
         })
     }
 
@@ -109,6 +123,7 @@ impl Forward {
         }
         let scale = self.config.input_scale;
         for (li, &id) in LAYERS.iter().enumerate() {
+            let t0 = std::time::Instant::now();
             let s = self.shapes[li];
             let out_len = s.cout() * s.ho * s.wo;
             let p = fcn.layer(id);
@@ -131,6 +146,8 @@ impl Forward {
                 }
                 Some(plan) => {
                     let xp = &mut self.xp[li];
+                    let wt = &mut self.wt[..plan.packed_len()];
+                    plan.pack_weights(&p.weight, wt);
                     for n in 0..self.batch {
                         let mut c0 = 0;
                         for src in sources(id) {
@@ -140,10 +157,11 @@ impl Forward {
                             c0 += ss.cout();
                         }
                         let y = &mut out[n * out_len..(n + 1) * out_len];
-                        plan.forward(xp, &p.weight, &p.bias, has_relu(id), &mut self.tmp, y, par);
+                        plan.forward(xp, wt, &p.bias, has_relu(id), &mut self.tmp, y, par);
                     }
                 }
             }
+            self.times[li] = t0.elapsed().as_secs_f64();
         }
         Ok(())
     }

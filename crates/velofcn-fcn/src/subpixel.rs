@@ -9,7 +9,7 @@
 //! on strided views with no copy. The phase result is then scattered into the output with bias and ReLU.
 
 use crate::config::LayerShape;
-use crate::gemm::{gemm, rm_mut, strided};
+use crate::gemm::{gemm, rm, rm_mut, strided};
 use faer::Par;
 
 #[derive(Clone, Debug)]
@@ -142,9 +142,32 @@ impl DeconvPlan {
         self.cin * self.hp * self.wp
     }
 
-    /// Length of the per-phase scratch buffer.
+    /// Length of the per-phase scratch buffer: one `[cout, len]` slot per phase.
     pub fn tmp_len(&self) -> usize {
+        self.phases.len() * self.slot()
+    }
+
+    fn slot(&self) -> usize {
         self.cout * self.phases.iter().map(|p| p.len).max().unwrap_or(0)
+    }
+
+    /// Length of the tap-major weight buffer, `cin * cout * kh * kw`.
+    pub fn packed_len(&self) -> usize {
+        self.cin * self.cout * self.kk
+    }
+
+    /// Repacks ONNX ConvTranspose weights `[cin, cout, kh, kw]` into tap-major `[kh*kw, cout, cin]`, so that each
+    /// tap's GEMM operand is a contiguous row-major matrix.
+    pub fn pack_weights(&self, w: &[f32], wt: &mut [f32]) {
+        assert_eq!(w.len(), self.packed_len());
+        let (cin, cout, kk) = (self.cin, self.cout, self.kk);
+        for (t, wt_t) in wt.chunks_exact_mut(cout * cin).enumerate() {
+            for (co, row) in wt_t.chunks_exact_mut(cin).enumerate() {
+                for (ci, v) in row.iter_mut().enumerate() {
+                    *v = w[(ci * cout + co) * kk + t];
+                }
+            }
+        }
     }
 
     /// Copies `src` (`[c, hi, wi]`, one image) into channels `c0..c0+c` of the padded buffer `xp`. The border of
@@ -152,17 +175,18 @@ impl DeconvPlan {
     pub fn pad_in(&self, src: &[f32], c0: usize, xp: &mut [f32]) {
         let plane = self.hi * self.wi;
         let pplane = self.hp * self.wp;
-        for (c, s) in src.chunks_exact(plane).enumerate() {
-            let dst = &mut xp[(c0 + c) * pplane..(c0 + c + 1) * pplane];
+        let dst = &mut xp[c0 * pplane..(c0 + src.len() / plane) * pplane];
+        for (s, d) in src.chunks_exact(plane).zip(dst.chunks_exact_mut(pplane)) {
             for (y, row) in s.chunks_exact(self.wi).enumerate() {
                 let o = (y + self.bt) * self.wp + self.bl;
-                dst[o..o + self.wi].copy_from_slice(row);
+                d[o..o + self.wi].copy_from_slice(row);
             }
         }
     }
 
-    /// One image: `y[cout, ho, wo] = act(deconv(xp) + bias)`, `w` in ONNX ConvTranspose layout
-    /// `[cin, cout, kh, kw]`.
+    /// One image: `y[cout, ho, wo] = act(deconv(xp) + bias)` with `wt` from [`DeconvPlan::pack_weights`].
+    /// With `par` of degree > 1 the phases are spread over rayon threads (each GEMM then runs sequentially)
+    /// and the scatter is split by output channel.
     ///
     /// # Panics
     /// When buffer lengths do not match the plan (an internal invariant).
@@ -170,53 +194,70 @@ impl DeconvPlan {
     pub fn forward(
         &self,
         xp: &[f32],
-        w: &[f32],
+        wt: &[f32],
         b: &[f32],
         relu: bool,
         tmp: &mut [f32],
         y: &mut [f32],
         par: Par,
     ) {
+        use rayon::prelude::*;
         assert_eq!(xp.len(), self.padded_len());
-        assert_eq!(w.len(), self.cin * self.cout * self.kk);
+        assert_eq!(wt.len(), self.packed_len());
         assert_eq!(y.len(), self.cout * self.ho * self.wo);
-        let pplane = self.hp * self.wp;
-        for ph in &self.phases {
-            let t = &mut tmp[..self.cout * ph.len];
-            if ph.taps.is_empty() {
-                t.fill(0.0);
+        let slot = self.slot();
+        let tmp = &mut tmp[..self.phases.len() * slot];
+        let parallel = par.degree() > 1;
+        let gemm_par = if parallel && self.phases.len() < 2 {
+            par
+        } else {
+            Par::Seq
+        };
+        let run = |(ph, t): (&Phase, &mut [f32])| self.phase_gemms(ph, xp, wt, t, gemm_par);
+        if parallel {
+            self.phases
+                .par_iter()
+                .zip(tmp.par_chunks_mut(slot))
+                .for_each(run);
+        } else {
+            self.phases.iter().zip(tmp.chunks_mut(slot)).for_each(run);
+        }
+        let plane = self.ho * self.wo;
+        let tmp = &*tmp;
+        let scatter = |(co, yc): (usize, &mut [f32])| {
+            for (ph, t) in self.phases.iter().zip(tmp.chunks(slot)) {
+                self.scatter(ph, &t[co * ph.len..(co + 1) * ph.len], b[co], relu, yc);
             }
-            for (i, tap) in ph.taps.iter().enumerate() {
-                let lhs = strided(
-                    w,
-                    tap.w_off,
-                    self.cout,
-                    self.cin,
-                    self.kk,
-                    self.cout * self.kk,
-                );
-                let rhs = strided(xp, tap.x_start, self.cin, ph.len, pplane, 1);
-                gemm(rm_mut(t, self.cout, ph.len), i > 0, lhs, rhs, par);
-            }
-            self.scatter(ph, t, b, relu, y);
+        };
+        if parallel {
+            y.par_chunks_mut(plane).enumerate().for_each(scatter);
+        } else {
+            y.chunks_mut(plane).enumerate().for_each(scatter);
         }
     }
 
-    fn scatter(&self, ph: &Phase, t: &[f32], b: &[f32], relu: bool, y: &mut [f32]) {
-        let plane = self.ho * self.wo;
-        for (co, (yc, tc)) in y
-            .chunks_exact_mut(plane)
-            .zip(t.chunks_exact(ph.len))
-            .enumerate()
-        {
-            let bias = b[co];
-            for qy in 0..ph.qy {
-                let src = &tc[qy * self.wp..qy * self.wp + ph.qx];
-                let row = &mut yc[(qy * self.sh + ph.ry) * self.wo..][ph.rx..];
-                for (o, &v) in row.iter_mut().step_by(self.sw).zip(src) {
-                    let v = v + bias;
-                    *o = if relu && v < 0.0 { 0.0 } else { v };
-                }
+    fn phase_gemms(&self, ph: &Phase, xp: &[f32], wt: &[f32], t: &mut [f32], par: Par) {
+        let t = &mut t[..self.cout * ph.len];
+        if ph.taps.is_empty() {
+            t.fill(0.0);
+        }
+        let pplane = self.hp * self.wp;
+        let wtap = self.cout * self.cin;
+        for (i, tap) in ph.taps.iter().enumerate() {
+            let lhs = rm(&wt[tap.w_off * wtap..], self.cout, self.cin);
+            let rhs = strided(xp, tap.x_start, self.cin, ph.len, pplane, 1);
+            gemm(rm_mut(t, self.cout, ph.len), i > 0, lhs, rhs, par);
+        }
+    }
+
+    /// Writes one channel of one phase: `yc[(qy*sh + ry)*wo + qx*sw + rx] = act(tc[qy*wp + qx] + bias)`.
+    fn scatter(&self, ph: &Phase, tc: &[f32], bias: f32, relu: bool, yc: &mut [f32]) {
+        for qy in 0..ph.qy {
+            let src = &tc[qy * self.wp..qy * self.wp + ph.qx];
+            let row = &mut yc[(qy * self.sh + ph.ry) * self.wo..][ph.rx..];
+            for (o, &v) in row.iter_mut().step_by(self.sw).zip(src) {
+                let v = v + bias;
+                *o = if relu && v < 0.0 { 0.0 } else { v };
             }
         }
     }

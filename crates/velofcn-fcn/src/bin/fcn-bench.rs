@@ -5,7 +5,7 @@
 //! ```text
 //! fcn-bench [all]                                   forward 1t/2t + train step b1/b4
 //! fcn-bench export --out W.safetensors [--seed S]   default model, He/Xavier init, random biases
-//! fcn-bench forward [--weights W] [--input X.f32] [--output Y.f32] [--threads T] [--iters N]
+//! fcn-bench forward [--weights W] [--input X.f32] [--output Y.f32] [--threads T] [--iters N] [--layers]
 //! fcn-bench train [--batch B] [--threads T] [--iters N]
 //! ```
 use std::error::Error;
@@ -81,12 +81,26 @@ fn forward(args: &[String]) -> Res<()> {
     let p = par(threads);
     ctx.forward(&fcn, &input, p)?;
     let mut times = Vec::with_capacity(iters);
+    let mut layer_times = Vec::with_capacity(iters);
     for _ in 0..iters {
         let t = Instant::now();
         ctx.forward(&fcn, &input, p)?;
         times.push(t.elapsed().as_secs_f64());
+        layer_times.push(ctx.layer_times());
     }
     let med = median(times);
+    if args.iter().any(|a| a == "--layers") {
+        for id in velofcn_fcn::LAYERS {
+            let t = median(layer_times.iter().map(|l| l[id.index()]).collect());
+            let macs = fcn.config().shapes(H, W)?[id.index()].macs(id.is_deconv()) as f64;
+            println!(
+                "  {:9} {:7.3} ms {:6.1} GFLOP/s",
+                id.name(),
+                t * 1e3,
+                2.0 * macs / t / 1e9
+            );
+        }
+    }
     let flop = 2.0 * fcn.config().macs(H, W)? as f64;
     let gflops = flop / med / 1e9;
     println!(
