@@ -1,0 +1,133 @@
+//! Simulator settings (serde, every field defaulted, unknown keys rejected).
+
+use serde::{Deserialize, Serialize};
+
+/// Per-laser elevations of a real HDL-64E S2 unit, degrees, ascending (from the sensor facts sheet).
+pub const HDL64E_ELEVATIONS_DEG: [f64; 64] = [
+    -24.71, -24.28, -23.76, -23.25, -22.74, -22.23, -21.71, -21.20, -20.69, -20.18, -19.67, -19.16,
+    -18.56, -18.14, -17.63, -17.12, -16.62, -16.11, -15.60, -15.09, -14.58, -14.07, -13.56, -13.05,
+    -12.54, -12.03, -11.51, -11.00, -10.49, -9.98, -9.46, -8.95, -8.52, -8.18, -7.84, -7.50, -7.16,
+    -6.82, -6.48, -6.14, -5.80, -5.46, -5.12, -4.78, -4.44, -4.10, -3.76, -3.42, -3.08, -2.74,
+    -2.40, -2.06, -1.72, -1.38, -1.04, -0.70, -0.36, -0.02, 0.32, 0.66, 1.00, 1.34, 1.68, 2.02,
+];
+
+/// Everything the simulator can be told. `SimConfig::default()` is a KITTI-like HDL-64E street scene.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SimConfig {
+    /// The lidar and its return model.
+    pub sensor: SensorConfig,
+    /// What the scenes contain.
+    pub scene: SceneConfig,
+    /// How ground truth is written.
+    pub labels: LabelConfig,
+}
+
+/// The spinning lidar.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SensorConfig {
+    /// Laser elevations, degrees, ascending.
+    pub elevations_deg: Vec<f64>,
+    /// Firings per laser per turn (10 Hz HDL-64E: about 2083, an azimuth step of 0.1728 degrees).
+    pub firings_per_turn: usize,
+    /// Height of the sensor origin above the ground under it, metres (KITTI: 1.73).
+    pub height: f64,
+    /// No return beyond this range, metres.
+    pub max_range: f64,
+    /// Standard deviation of the range noise along the ray, metres.
+    pub range_noise_sd: f64,
+    /// Probability that a return is lost whatever the surface.
+    pub dropout: f64,
+    /// Range at which a white (reflectance 1) surface seen head-on falls to the detection threshold, metres.
+    /// The received signal is `reflectance * cos(incidence)^0.5 * (detect_range / range)^2`.
+    pub detect_range: f64,
+    /// Log-normal spread (sigma of the log) of the received signal, which makes the detection edge soft.
+    pub signal_noise: f64,
+}
+
+impl Default for SensorConfig {
+    fn default() -> Self {
+        Self {
+            elevations_deg: HDL64E_ELEVATIONS_DEG.to_vec(),
+            firings_per_turn: 2083,
+            height: 1.73,
+            max_range: 120.0,
+            range_noise_sd: 0.02,
+            dropout: 0.02,
+            detect_range: 210.0,
+            signal_noise: 0.35,
+        }
+    }
+}
+
+/// Scene content.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SceneConfig {
+    /// Most vehicles (cars, vans, trucks) placed in the camera's field, 5-60 m ahead.
+    pub max_front_vehicles: usize,
+    /// Most vehicles placed elsewhere around the sensor (not labelled when outside the camera's field).
+    pub max_other_vehicles: usize,
+    /// Nearest and farthest distance of a front vehicle, metres.
+    pub vehicle_range: [f64; 2],
+    /// Fraction of vehicles that are vans.
+    pub van_fraction: f64,
+    /// Fraction of vehicles that are trucks.
+    pub truck_fraction: f64,
+    /// Most pedestrians.
+    pub max_pedestrians: usize,
+    /// Most cyclists.
+    pub max_cyclists: usize,
+    /// Most poles (lamps, signs).
+    pub max_poles: usize,
+    /// Most trees and bushes.
+    pub max_vegetation: usize,
+    /// Probability that a side of the street is lined with buildings or walls.
+    pub building_probability: f64,
+    /// Largest ground slope (rise over run) in each direction.
+    pub max_slope: f64,
+    /// Amplitude of the gentle ground undulation, metres.
+    pub undulation: f64,
+}
+
+impl Default for SceneConfig {
+    fn default() -> Self {
+        Self {
+            max_front_vehicles: 15,
+            max_other_vehicles: 10,
+            vehicle_range: [5.0, 60.0],
+            van_fraction: 0.1,
+            truck_fraction: 0.05,
+            max_pedestrians: 6,
+            max_cyclists: 3,
+            max_poles: 14,
+            max_vegetation: 16,
+            building_probability: 0.75,
+            max_slope: 0.02,
+            undulation: 0.04,
+        }
+    }
+}
+
+/// How labels are derived.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LabelConfig {
+    /// Image width and height, pixels (KITTI: 1242 x 375).
+    pub image_size: (u32, u32),
+    /// Objects whose 2D box is shorter than this many pixels are written as DontCare.
+    pub dontcare_below_px: f64,
+    /// Objects farther than this many metres are written as DontCare.
+    pub dontcare_beyond_m: f64,
+}
+
+impl Default for LabelConfig {
+    fn default() -> Self {
+        Self {
+            image_size: (1242, 375),
+            dontcare_below_px: 12.0,
+            dontcare_beyond_m: 75.0,
+        }
+    }
+}

@@ -1,0 +1,309 @@
+//! End-to-end checks of the simulator: determinism, the KITTI tree read back, realism against the real scans'
+//! statistics, occlusion from the ray casting, sequences.
+
+use nalgebra::Vector3;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use std::path::{Path, PathBuf};
+use velofcn_kitti::{Dataset, ObjectType};
+use velofcn_sim::ground::{Ground, Road};
+use velofcn_sim::realism::{REAL_MEDIAN_POINTS, car_point_counts, intensity_summary, table};
+use velofcn_sim::world::{Actor, World};
+use velofcn_sim::{
+    Caster, FRAME_PERIOD_S, Scene, SimConfig, Simulator, labels, models, write_sequence_tree,
+    write_tree,
+};
+
+fn tmp(name: &str) -> PathBuf {
+    let p = std::env::temp_dir().join(format!("velofcn-sim-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&p);
+    p
+}
+
+fn files(root: &Path) -> Vec<(PathBuf, Vec<u8>)> {
+    let mut out = Vec::new();
+    let mut stack = vec![root.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                out.push((
+                    p.strip_prefix(root).unwrap().to_path_buf(),
+                    std::fs::read(&p).unwrap(),
+                ));
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+#[test]
+fn same_seed_same_bytes_and_the_tree_reads_back() {
+    let (a, b, c) = (tmp("a"), tmp("b"), tmp("c"));
+    let mut progress = Vec::new();
+    write_tree(
+        &a,
+        &mut Simulator::new(SimConfig::default(), 42).unwrap(),
+        3,
+        |n| progress.push(n),
+    )
+    .unwrap();
+    write_tree(
+        &b,
+        &mut Simulator::new(SimConfig::default(), 42).unwrap(),
+        3,
+        |_| {},
+    )
+    .unwrap();
+    write_tree(
+        &c,
+        &mut Simulator::new(SimConfig::default(), 43).unwrap(),
+        3,
+        |_| {},
+    )
+    .unwrap();
+    assert_eq!(progress, vec![1, 2, 3]);
+    let (fa, fb, fc) = (files(&a), files(&b), files(&c));
+    assert_eq!(fa.len(), 9);
+    assert!(fa == fb, "same seed, different bytes");
+    assert!(
+        fa.iter().zip(&fc).any(|(x, y)| x.1 != y.1),
+        "another seed gave the same tree"
+    );
+
+    // Read back with the KITTI reader: the same points and labels the simulator produced.
+    let ds = Dataset::open(a.join("training")).unwrap();
+    assert_eq!(ds.ids(), &["000000", "000001", "000002"]);
+    let mut sim = Simulator::new(SimConfig::default(), 42).unwrap();
+    for (i, id) in ds.ids().iter().enumerate() {
+        let f = ds.frame(id).unwrap();
+        let g = sim.frame(i as u64);
+        assert_eq!(f.points, g.points);
+        assert_eq!(f.labels.len(), g.labels.len());
+        for (x, y) in f.labels.iter().zip(&g.labels) {
+            assert_eq!((x.kind, x.occluded), (y.kind, y.occluded));
+            assert!(
+                (x.location[2] - y.location[2]).abs() < 0.01
+                    && (x.bbox[0] - y.bbox[0]).abs() < 0.01
+            );
+        }
+        // The labelled 3D boxes come back in the lidar frame from the written calib.
+        for (k, o) in g.objects.iter().enumerate() {
+            if let Some(l) = g.label_index[k] {
+                let b = f.calib.label_to_box(&f.labels[l]);
+                assert!(
+                    (b.center - o.bbox.center).norm() < 0.02,
+                    "{b:?} vs {:?}",
+                    o.bbox
+                );
+            }
+        }
+    }
+    for d in [a, b, c] {
+        let _ = std::fs::remove_dir_all(d);
+    }
+}
+
+#[test]
+fn scans_look_like_kitti_scans() {
+    let mut sim = Simulator::new(SimConfig::default(), 2016).unwrap();
+    let mut counts = Vec::new();
+    let mut points = Vec::new();
+    let (mut front_cars, mut labelled_cars) = (0, 0);
+    for i in 0..14 {
+        let f = sim.frame(i);
+        assert!(
+            (90_000..140_000).contains(&f.points.len()),
+            "{} points",
+            f.points.len()
+        );
+        let behind = f.points.iter().filter(|p| p[0] < 0.0).count() as f64 / f.points.len() as f64;
+        assert!(
+            (0.3..0.7).contains(&behind),
+            "full 360-degree scan: {behind} behind"
+        );
+        assert!(
+            f.points
+                .iter()
+                .all(|p| p.iter().all(|v| v.is_finite()) && p[3] >= 0.0 && p[3] <= 1.0)
+        );
+        assert!(
+            f.points
+                .iter()
+                .all(|p| (p[0] as f64).hypot(p[1] as f64).hypot(p[2] as f64) <= 120.2)
+        );
+        let cars: Vec<_> = f
+            .labels
+            .iter()
+            .filter(|l| l.kind == ObjectType::Car)
+            .collect();
+        assert!(cars.len() <= 25);
+        labelled_cars += cars.len();
+        front_cars += f
+            .objects
+            .iter()
+            .filter(|o| {
+                o.kind == ObjectType::Car
+                    && o.bbox.center.x > 0.0
+                    && o.bbox.center.y.atan2(o.bbox.center.x).abs() < 0.8
+            })
+            .count();
+        counts.extend(car_point_counts(&f));
+        if i < 6 {
+            points.extend_from_slice(&f.points);
+        }
+    }
+    assert!(
+        labelled_cars >= 40,
+        "{labelled_cars} labelled cars in 14 frames"
+    );
+    assert!(front_cars >= labelled_cars);
+    // Points per car by distance within a factor of 2.5 of the real KITTI medians where the real table has at
+    // least 4 cars and so do we.
+    for (k, (n, median, _, _)) in table(&counts).iter().enumerate().take(5) {
+        if *n >= 4 {
+            let ratio = median / REAL_MEDIAN_POINTS[k];
+            assert!(
+                (0.4..2.5).contains(&ratio),
+                "bin {k}: median {median} vs real {}",
+                REAL_MEDIAN_POINTS[k]
+            );
+        }
+    }
+    let s = intensity_summary(&points);
+    assert!((s.mean - 0.25).abs() < 0.04, "{s:?}");
+    assert!((s.median - 0.28).abs() < 0.05, "{s:?}");
+    assert!((s.zero_fraction - 0.12).abs() < 0.05, "{s:?}");
+}
+
+fn flat_world(actors: Vec<Actor>) -> World {
+    let road = Road {
+        origin: [0.0, 0.0],
+        dir: [1.0, 0.0],
+        half_width: 7.0,
+        lane_width: 3.5,
+    };
+    World {
+        ground: Ground::new(1.73, [0.0; 2], [[0.0; 4]; 2], road),
+        actors,
+    }
+}
+
+fn actor(model: models::Model, x: f64, y: f64, id: u64) -> Actor {
+    Actor {
+        model,
+        pos: [x, y],
+        yaw: 0.0,
+        speed: 0.0,
+        yaw_rate: 0.0,
+        track_id: id,
+    }
+}
+
+#[test]
+fn occlusion_comes_from_the_ray_casting() {
+    let cfg = SimConfig::default();
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let front = models::van(&mut rng);
+    let hidden = models::car(&mut rng);
+    let alone = models::car(&mut rng);
+    let world = flat_world(vec![
+        actor(front, 10.0, 0.0, 1),
+        actor(hidden, 18.0, 0.3, 2),
+        actor(alone, 15.0, -8.0, 3),
+    ]);
+    let mut scene = Scene {
+        ground: world.ground,
+        prims: Vec::new(),
+        objects: Vec::new(),
+    };
+    world.scene_at(0.0, &mut scene);
+    let mut caster = Caster::new(&cfg.sensor);
+    let mut points = Vec::new();
+    caster.cast(&scene, &mut rng, &mut points);
+    let st = caster.stats();
+    assert_eq!(labels::occlusion_level(&st[0]), Some(0));
+    assert_eq!(labels::occlusion_level(&st[2]), Some(0));
+    assert!(st[1].visible < st[1].potential / 3, "{:?}", st[1]);
+    assert!(labels::occlusion_level(&st[1]) != Some(0));
+    // Every point of an object lies in (or within noise of) its box, and the counts agree with the points.
+    for (k, o) in scene.objects.iter().enumerate() {
+        let inside = points
+            .iter()
+            .filter(|p| {
+                o.bbox
+                    .contains(&Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64), 0.08)
+            })
+            .count();
+        assert!(
+            inside as u32 >= st[k].points,
+            "object {k}: {inside} points in box, {} from it",
+            st[k].points
+        );
+    }
+    // A lone car at 15 m returns hundreds of points, but its glass far fewer than its body.
+    assert!(st[2].points > 300, "{:?}", st[2]);
+    let b = scene.objects[2].bbox;
+    let z_of = |f: f64| b.center.z - b.height / 2.0 + f * b.height;
+    let band = |lo: f64, hi: f64| {
+        points
+            .iter()
+            .filter(|p| {
+                let q = Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+                b.contains(&q, 0.05) && q.z > z_of(lo) && q.z < z_of(hi)
+            })
+            .count()
+    };
+    let (body, glass) = (band(0.3, 0.55), band(0.68, 0.9));
+    assert!(
+        glass * 3 < body,
+        "body band {body} points, window band {glass}"
+    );
+}
+
+#[test]
+fn sequences_move_cars_at_10_hz_with_stable_track_ids() {
+    let sim = Simulator::new(SimConfig::default(), 9).unwrap();
+    let dir = tmp("seq");
+    let mut seq = sim.sequence(0);
+    write_sequence_tree(&dir, &mut seq, 2, |_| {}).unwrap();
+    let tracks = std::fs::read_to_string(dir.join("training/tracks/000001.txt")).unwrap();
+    assert!(tracks.lines().count() > 1);
+    let _ = std::fs::remove_dir_all(&dir);
+    let mut seq = sim.sequence(1);
+    let (f0, f1) = (seq.frame(0), seq.frame(1));
+    assert!((f1.stamp_s - FRAME_PERIOD_S).abs() < 1e-12);
+    assert_eq!(f0.objects.len(), f1.objects.len());
+    let mut moving = 0;
+    for (a, b) in f0.objects.iter().zip(&f1.objects) {
+        assert_eq!(a.track_id, b.track_id);
+        let step = (b.bbox.center - a.bbox.center).xy();
+        let expect = a.velocity.xy() * FRAME_PERIOD_S;
+        assert!(
+            (step - expect).norm() < 0.01 + 0.002 * a.velocity.norm(),
+            "{step:?} vs {expect:?}"
+        );
+        if a.velocity.norm() > 2.0 {
+            moving += 1;
+        }
+    }
+    assert!(moving > 0, "no moving object in the sequence");
+    assert_eq!(seq.frame(1), f1, "sequence frames are deterministic");
+    assert_ne!(f0.points, f1.points);
+}
+
+#[test]
+fn bad_configs_are_rejected() {
+    let mut cfg = SimConfig::default();
+    cfg.sensor.elevations_deg = vec![0.0; 65];
+    assert!(Simulator::new(cfg, 1).is_err());
+    let mut cfg = SimConfig::default();
+    cfg.sensor.elevations_deg.swap(0, 1);
+    assert!(Simulator::new(cfg, 1).is_err());
+    let mut cfg = SimConfig::default();
+    cfg.scene.vehicle_range = [30.0, 10.0];
+    assert!(Simulator::new(cfg, 1).is_err());
+}
