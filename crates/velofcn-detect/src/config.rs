@@ -22,6 +22,10 @@ pub struct DetectConfig {
     /// Candidates with a decoded corner coordinate beyond this magnitude (metres) are dropped as garbage and
     /// counted; the bound also keeps the neighbour index's rounding analysis valid.
     pub max_coordinate: f64,
+    /// Candidates whose fitted box is thinner than this in length, width or height (metres) are dropped and
+    /// counted. Not in the paper: a gate against degenerate boxes (a background cell's box values are
+    /// untrained, near 0, and decode to a point). 0 disables it.
+    pub min_extent: f64,
 }
 
 impl Default for DetectConfig {
@@ -32,6 +36,7 @@ impl Default for DetectConfig {
             min_score: 5,
             inside_margin: 0.1,
             max_coordinate: 1.0e4,
+            min_extent: 0.5,
         }
     }
 }
@@ -61,6 +66,12 @@ impl DetectConfig {
             return Err(invalid(
                 "max_coordinate",
                 format!("must be in (0, 1e6] m, got {}", self.max_coordinate),
+            ));
+        }
+        if !(self.min_extent.is_finite() && self.min_extent >= 0.0) {
+            return Err(invalid(
+                "min_extent",
+                format!("must be >= 0 m, got {}", self.min_extent),
             ));
         }
         Ok(())

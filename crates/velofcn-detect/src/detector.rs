@@ -69,7 +69,7 @@ impl Detector {
     ///
     /// Every valid cell whose vehicle probability beats its background probability and
     /// `objectness_threshold` is a candidate; its 24 values are decoded with the cell's exact point by the inverse
-    /// of eq. (3). Valid cells with a non-finite point or probability, and candidates with a non-finite box value,
+    /// of eq. (3). Candidates beyond `max_coordinate` or thinner than `min_extent` are dropped and counted. Valid cells with a non-finite point or probability, and candidates with a non-finite box value,
     /// are skipped and counted in [`DetectStats::non_finite`]. Then the NMS: each candidate's score is its number
     /// of neighbours within `delta` in the 24-d corner space (see [`crate::index`]); candidates are picked from
     /// high score to low; a pick becomes a [`Detection`] with the box fitted to its corners and removes the
@@ -114,15 +114,11 @@ impl Detector {
         self.stats = DetectStats::default();
         self.candidates.clear();
         self.vecs.clear();
-        let lim = self.config.max_coordinate;
         for c in candidates {
             if !(c.corners.iter().all(|v| v.is_finite()) && c.point.iter().all(|v| v.is_finite())) {
                 self.stats.non_finite += 1;
-            } else if c.corners.iter().any(|v| v.abs() > lim) {
-                self.stats.out_of_range += 1;
             } else {
-                self.candidates.push(*c);
-                self.vecs.push(c.corners);
+                self.admit(*c);
             }
         }
         self.stats.candidates = self.candidates.len();
@@ -141,7 +137,7 @@ impl Detector {
             plane(Plane::Mask),
         );
         let (bg, fg) = obj.split_at(n);
-        let (thr, lim) = (self.config.objectness_threshold, self.config.max_coordinate);
+        let thr = self.config.objectness_threshold;
         for k in 0..n {
             if mask[k] == 0.0 {
                 continue;
@@ -178,20 +174,34 @@ impl Detector {
             for (i, c) in corners.iter().enumerate() {
                 flat[3 * i..3 * i + 3].copy_from_slice(c.as_slice());
             }
-            if flat.iter().any(|v| v.abs() > lim) {
-                self.stats.out_of_range += 1;
-                continue;
-            }
-            self.candidates.push(Candidate {
+            let c = Candidate {
                 cell: k as u32,
                 point,
                 objectness: fg[k],
                 corners: flat,
                 score: 0,
-            });
-            self.vecs.push(flat);
+            };
+            self.admit(c);
         }
         self.stats.candidates = self.candidates.len();
+    }
+
+    /// Keeps a finite candidate unless it is out of range or degenerate (counted).
+    fn admit(&mut self, c: Candidate) {
+        if c.corners
+            .iter()
+            .any(|v| v.abs() > self.config.max_coordinate)
+        {
+            self.stats.out_of_range += 1;
+            return;
+        }
+        let b = c.bbox();
+        if b.length.min(b.width).min(b.height) < self.config.min_extent {
+            self.stats.degenerate += 1;
+            return;
+        }
+        self.vecs.push(c.corners);
+        self.candidates.push(c);
     }
 
     fn nms(&mut self) {

@@ -72,6 +72,8 @@ pub struct DetectStats {
     pub non_finite: usize,
     /// Candidates whose decoded corners exceed `max_coordinate` (skipped).
     pub out_of_range: usize,
+    /// Candidates whose fitted box is thinner than `min_extent` (skipped).
+    pub degenerate: usize,
     /// Candidates kept (positive, finite, in range).
     pub candidates: usize,
     /// Candidates with a score below `min_score` that no pick removed (the paper's outliers).
