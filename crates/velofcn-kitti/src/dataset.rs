@@ -74,10 +74,9 @@ impl Dataset {
     /// The same tree restricted to `ids` (e.g. from [`Dataset::read_id_list`]), in the given order. Every id must
     /// be in the tree.
     pub fn select(&self, ids: &[String]) -> Result<Self> {
-        for id in ids {
-            if self.ids.binary_search(id).is_err() {
-                return Err(self.unknown(id));
-            }
+        let known: std::collections::HashSet<&str> = self.ids.iter().map(String::as_str).collect();
+        if let Some(id) = ids.iter().find(|id| !known.contains(id.as_str())) {
+            return Err(self.unknown(id));
         }
         Ok(Self {
             root: self.root.clone(),
@@ -234,6 +233,10 @@ mod tests {
         assert_eq!(ids, ["000002", "000000"]);
         let sub = ds.select(&ids).unwrap();
         assert_eq!(sub.ids(), ["000002", "000000"]);
+        // A selection of a selection (ids no longer sorted) still checks membership right.
+        let subsub = sub.select(&["000000".to_string()]).unwrap();
+        assert_eq!(subsub.ids(), ["000000"]);
+        assert!(sub.select(&["000001".to_string()]).is_err());
         assert!(matches!(
             ds.select(&["000009".to_string()]),
             Err(KittiError::UnknownFrame { .. })
