@@ -7,6 +7,8 @@ mod picture;
 
 use clap::{Parser, Subcommand};
 
+mod eval;
+
 #[derive(Parser)]
 #[command(
     name = "velofcn",
@@ -20,6 +22,8 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Evaluate a model (or a results folder) on a KITTI tree: Car AP/AOS as the KITTI devkit computes them.
+    Eval(eval::Args),
     // About and long help come from `InspectArgs` (a doc comment here would replace them).
     Inspect(inspect::InspectArgs),
 }
@@ -31,6 +35,7 @@ fn main() -> anyhow::Result<()> {
         .init();
     let cli = Cli::parse();
     match cli.command {
+        Command::Eval(args) => eval::run(args),
         Command::Inspect(a) => inspect::run(a),
     }
 }
