@@ -332,7 +332,7 @@ mod tests {
             let plane = s.hi * s.wi;
             plan.pad_in(&x[..split * plane], 0, &mut xp);
             plan.pad_in(&x[split * plane..], split, &mut xp);
-            let mut tmp = vec![0.0; plan.tmp_len()];
+            let mut tmp = vec![0.0; plan.tmp_len(2)];
             let mut wt = vec![0.0; plan.packed_len()];
             plan.pack_weights(&w, &mut wt);
             for par in [Par::Seq, Par::rayon(2)] {

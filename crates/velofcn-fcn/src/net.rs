@@ -61,15 +61,15 @@ impl Forward {
             .iter()
             .map(|p| vec![0.0; p.as_ref().map_or(0, DeconvPlan::padded_len)])
             .collect();
-        let tmp = vec![
-            0.0;
-            plans
-                .iter()
-                .flatten()
-                .map(DeconvPlan::tmp_len)
-                .max()
-                .unwrap_or(0)
-        ];
+        // One scratch slot per thread of the rayon pool that `Par::rayon` would use.
+        let workers = rayon::current_num_threads();
+        let tmp_len = plans
+            .iter()
+            .flatten()
+            .map(|p| p.tmp_len(workers))
+            .max()
+            .unwrap_or(0);
+        let tmp = vec![0.0; tmp_len];
         let wt = vec![
             0.0;
             plans

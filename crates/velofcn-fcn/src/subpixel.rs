@@ -12,6 +12,9 @@ use crate::config::LayerShape;
 use crate::gemm::{gemm, rm, rm_mut, strided};
 use faer::Par;
 
+/// Target width (wide-grid columns) of one GEMM block.
+const BLOCK_COLS: usize = 1024;
+
 #[derive(Clone, Debug)]
 struct Tap {
     /// `ky * kw + kx`.
@@ -26,8 +29,6 @@ struct Phase {
     rx: usize,
     qy: usize,
     qx: usize,
-    /// Wide-grid length, `(qy - 1) * wp + qx`.
-    len: usize,
     taps: Vec<Tap>,
 }
 
@@ -114,7 +115,6 @@ impl DeconvPlan {
                     rx,
                     qy,
                     qx,
-                    len: (qy - 1) * wp + qx,
                     taps,
                 }
             })
@@ -142,13 +142,21 @@ impl DeconvPlan {
         self.cin * self.hp * self.wp
     }
 
-    /// Length of the per-phase scratch buffer: one `[cout, len]` slot per phase.
-    pub fn tmp_len(&self) -> usize {
-        self.phases.len() * self.slot()
+    /// Rows of a phase processed by one GEMM block: about [`BLOCK_COLS`] wide-grid columns, so that the
+    /// block's operands stay in L2.
+    fn block_rows(&self) -> usize {
+        (BLOCK_COLS / self.wp).max(1)
     }
 
+    /// Scratch for one worker: `[cout, block len]`.
     fn slot(&self) -> usize {
-        self.cout * self.phases.iter().map(|p| p.len).max().unwrap_or(0)
+        let qx = self.phases.iter().map(|p| p.qx).max().unwrap_or(0);
+        self.cout * ((self.block_rows() - 1) * self.wp + qx)
+    }
+
+    /// Length of the scratch buffer for up to `workers` parallel workers.
+    pub fn tmp_len(&self, workers: usize) -> usize {
+        workers.max(1) * self.slot()
     }
 
     /// Length of the tap-major weight buffer, `cin * cout * kh * kw`.
@@ -185,8 +193,9 @@ impl DeconvPlan {
     }
 
     /// One image: `y[cout, ho, wo] = act(deconv(xp) + bias)` with `wt` from [`DeconvPlan::pack_weights`].
-    /// With `par` of degree > 1 the phases are spread over rayon threads (each GEMM then runs sequentially)
-    /// and the scatter is split by output channel.
+    /// Work is cut into blocks of phase rows (GEMMs on L2-sized operands, then an immediate scatter); with `par`
+    /// of degree > 1 the blocks are split over that many rayon tasks (as many as `tmp` has slots for), each
+    /// running its GEMMs sequentially.
     ///
     /// # Panics
     /// When buffer lengths do not match the plan (an internal invariant).
@@ -205,39 +214,54 @@ impl DeconvPlan {
         assert_eq!(xp.len(), self.padded_len());
         assert_eq!(wt.len(), self.packed_len());
         assert_eq!(y.len(), self.cout * self.ho * self.wo);
+        assert_eq!(b.len(), self.cout);
         let slot = self.slot();
-        let tmp = &mut tmp[..self.phases.len() * slot];
-        let parallel = par.degree() > 1;
-        let gemm_par = if parallel && self.phases.len() < 2 {
-            par
-        } else {
-            Par::Seq
+        let workers = par.degree().clamp(1, (tmp.len() / slot.max(1)).max(1));
+        let max_qy = self.phases.iter().map(|p| p.qy).max().unwrap_or(0);
+        let rows = self.block_rows().min(max_qy.div_ceil(workers)).max(1);
+        let blocks = max_qy.div_ceil(rows);
+        let out = OutPtr {
+            ptr: y.as_mut_ptr(),
+            len: y.len(),
         };
-        let run = |(ph, t): (&Phase, &mut [f32])| self.phase_gemms(ph, xp, wt, t, gemm_par);
-        if parallel {
-            self.phases
-                .par_iter()
-                .zip(tmp.par_chunks_mut(slot))
-                .for_each(run);
-        } else {
-            self.phases.iter().zip(tmp.chunks_mut(slot)).for_each(run);
-        }
-        let plane = self.ho * self.wo;
-        let tmp = &*tmp;
-        let scatter = |(co, yc): (usize, &mut [f32])| {
-            for (ph, t) in self.phases.iter().zip(tmp.chunks(slot)) {
-                self.scatter(ph, &t[co * ph.len..(co + 1) * ph.len], b[co], relu, yc);
+        let out = &out;
+        let work = |(w, t): (usize, &mut [f32])| {
+            let per = blocks.div_ceil(workers);
+            for blk in w * per..((w + 1) * per).min(blocks) {
+                for ph in &self.phases {
+                    let q0 = blk * rows;
+                    if q0 < ph.qy {
+                        self.block(ph, q0, (q0 + rows).min(ph.qy), xp, wt, b, relu, t, out);
+                    }
+                }
             }
         };
-        if parallel {
-            y.par_chunks_mut(plane).enumerate().for_each(scatter);
+        if workers > 1 {
+            tmp.par_chunks_mut(slot)
+                .take(workers)
+                .enumerate()
+                .for_each(work);
         } else {
-            y.chunks_mut(plane).enumerate().for_each(scatter);
+            work((0, &mut tmp[..slot]));
         }
     }
 
-    fn phase_gemms(&self, ph: &Phase, xp: &[f32], wt: &[f32], t: &mut [f32], par: Par) {
-        let t = &mut t[..self.cout * ph.len];
+    /// GEMMs and scatter of rows `q0..q1` of one phase.
+    #[allow(clippy::too_many_arguments)]
+    fn block(
+        &self,
+        ph: &Phase,
+        q0: usize,
+        q1: usize,
+        xp: &[f32],
+        wt: &[f32],
+        b: &[f32],
+        relu: bool,
+        t: &mut [f32],
+        out: &OutPtr,
+    ) {
+        let n = (q1 - q0 - 1) * self.wp + ph.qx;
+        let t = &mut t[..self.cout * n];
         if ph.taps.is_empty() {
             t.fill(0.0);
         }
@@ -245,20 +269,42 @@ impl DeconvPlan {
         let wtap = self.cout * self.cin;
         for (i, tap) in ph.taps.iter().enumerate() {
             let lhs = rm(&wt[tap.w_off * wtap..], self.cout, self.cin);
-            let rhs = strided(xp, tap.x_start, self.cin, ph.len, pplane, 1);
-            gemm(rm_mut(t, self.cout, ph.len), i > 0, lhs, rhs, par);
+            let rhs = strided(xp, tap.x_start + q0 * self.wp, self.cin, n, pplane, 1);
+            gemm(rm_mut(t, self.cout, n), i > 0, lhs, rhs, Par::Seq);
         }
-    }
-
-    /// Writes one channel of one phase: `yc[(qy*sh + ry)*wo + qx*sw + rx] = act(tc[qy*wp + qx] + bias)`.
-    fn scatter(&self, ph: &Phase, tc: &[f32], bias: f32, relu: bool, yc: &mut [f32]) {
-        for qy in 0..ph.qy {
-            let src = &tc[qy * self.wp..qy * self.wp + ph.qx];
-            let row = &mut yc[(qy * self.sh + ph.ry) * self.wo..][ph.rx..];
-            for (o, &v) in row.iter_mut().step_by(self.sw).zip(src) {
-                let v = v + bias;
-                *o = if relu && v < 0.0 { 0.0 } else { v };
+        let plane = self.ho * self.wo;
+        for (co, tc) in t.chunks_exact(n).enumerate() {
+            let bias = b[co];
+            for qy in q0..q1 {
+                let src = &tc[(qy - q0) * self.wp..(qy - q0) * self.wp + ph.qx];
+                let base = co * plane + (qy * self.sh + ph.ry) * self.wo + ph.rx;
+                for (qx, &v) in src.iter().enumerate() {
+                    let v = v + bias;
+                    out.write(base + qx * self.sw, if relu && v < 0.0 { 0.0 } else { v });
+                }
             }
         }
+    }
+}
+
+/// Output pointer shared by the workers of [`DeconvPlan::forward`].
+///
+/// Each worker handles a disjoint set of phase rows `qy`, and an output element `(co, qy*sh + ry, qx*sw + rx)`
+/// belongs to exactly one `(phase, qy)`, so no two workers write the same element, and nothing reads the
+/// output while they run (it is borrowed mutably by `forward`).
+struct OutPtr {
+    ptr: *mut f32,
+    len: usize,
+}
+
+// SAFETY: see the type's doc: writes from different threads go to disjoint elements.
+unsafe impl Sync for OutPtr {}
+
+impl OutPtr {
+    #[inline]
+    fn write(&self, i: usize, v: f32) {
+        assert!(i < self.len);
+        // SAFETY: in bounds (checked), and no other worker writes or reads element `i` (see the type's doc).
+        unsafe { self.ptr.add(i).write(v) }
     }
 }
