@@ -409,7 +409,13 @@ mod tests {
                 dimensions: dims, location: loc, rotation_y: ry, score,
             };
             let line = l.to_line();
-            prop_assert_eq!(line.split_whitespace().count(), if score.is_some() { 16 } else { 15 });
+            let toks: Vec<&str> = line.split_whitespace().collect();
+            prop_assert_eq!(toks.len(), if score.is_some() { 16 } else { 15 });
+            // The devkit's readers: ground truth is `%s %lf %d %lf x12`, results `%s %lf x15`; so occluded must be
+            // a bare integer (a "0.00" there would shift every later column) and the rest plain decimals.
+            prop_assert!(toks[2].parse::<i32>().is_ok());
+            prop_assert!(toks[1..].iter().all(|t| t.parse::<f64>().is_ok_and(f64::is_finite)));
+            prop_assert!(!toks[1..].iter().any(|t| t.contains(['e', 'E'])));
             let back = parse(&line).unwrap();
             prop_assert_eq!(back, l);
         }
