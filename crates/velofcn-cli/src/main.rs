@@ -7,7 +7,10 @@ mod picture;
 
 use clap::{Parser, Subcommand};
 
+mod demo;
 mod eval;
+mod launch;
+mod profile;
 
 #[derive(Parser)]
 #[command(
@@ -22,6 +25,12 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Run the three-process pipeline on simulated scans, print detections, end with the latency table.
+    Demo(demo::Args),
+    /// Start ingest, infer and detect as processes; forward Ctrl-C; restart what dies.
+    Launch(launch::Args),
+    /// Subscribe to the last topic and report per-stage latency, drops and CPU.
+    Profile(profile::Args),
     /// Evaluate a model (or a results folder) on a KITTI tree: Car AP/AOS as the KITTI devkit computes them.
     Eval(eval::Args),
     // About and long help come from `InspectArgs` (a doc comment here would replace them).
@@ -35,6 +44,9 @@ fn main() -> anyhow::Result<()> {
         .init();
     let cli = Cli::parse();
     match cli.command {
+        Command::Demo(a) => demo::run(a),
+        Command::Launch(a) => launch::run(a),
+        Command::Profile(a) => profile::run(a),
         Command::Eval(args) => eval::run(args),
         Command::Inspect(a) => inspect::run(a),
     }

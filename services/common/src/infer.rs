@@ -53,12 +53,21 @@ pub fn run(env: &StageEnv, threads: usize) -> Result<()> {
     let waiter = Waiter::new()?;
     let mut woke = [false];
     let (pid, n) = (std::process::id(), rows * cols);
-    let mut wrong_dims = 0u64;
+    let (mut wrong_dims, mut skipped) = (0u64, 0u64);
     let mut last_cleanup = Instant::now();
     tracing::info!(rows, cols, threads, "infer running");
     while !stopping(&env.stop) {
         waiter.wait_into(&[&sub], Duration::from_millis(100), &mut woke)?;
-        while let Some(sample) = sub.receive()? {
+        // Only the newest point map is worth inferring: older queued ones are skipped (their
+        // sequence numbers show up as gaps downstream and are counted there).
+        let mut newest = None;
+        while let Some(s) = sub.receive()? {
+            if newest.is_some() {
+                skipped += 1;
+            }
+            newest = Some(s);
+        }
+        if let Some(sample) = newest {
             let start = monotonic_ns();
             let _span = tracing::info_span!("infer", seq = sample.header().seq).entered();
             let view = PointMapView::new(sample.header(), sample.data())?;
@@ -92,7 +101,7 @@ pub fn run(env: &StageEnv, threads: usize) -> Result<()> {
                 generation: env.generation,
                 cpu_ns: process_cpu_ns(),
                 received: r.received,
-                dropped_in: r.dropped,
+                dropped_in: r.dropped + skipped,
                 rejected: r.rejected + wrong_dims,
                 published: p.published + 1,
                 dropped_out: p.failed + p.undelivered,

@@ -1,0 +1,243 @@
+//! `velofcn launch [config]`: starts ingest, infer and detect as separate processes, forwards
+//! Ctrl-C, and restarts a process that dies (policy in `[launch]`).
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+use velofcn_service::{PipelineConfig, RestartPolicy};
+
+/// Start the pipeline's three processes and supervise them.
+#[derive(Debug, Clone, clap::Args)]
+pub struct Args {
+    /// Pipeline config.
+    #[arg(default_value = "config/pipeline.toml")]
+    pub config: PathBuf,
+    /// Service-name prefix (overrides `ipc.prefix`).
+    #[arg(long)]
+    pub prefix: Option<String>,
+    /// Frames for ingest to publish (overrides `source.frames`).
+    #[arg(long)]
+    pub frames: Option<u64>,
+    /// Ingest rate in Hz, 0 = as fast as possible (overrides `source.rate_hz`).
+    #[arg(long)]
+    pub rate: Option<f64>,
+    /// Directory of the service binaries (default: beside this executable).
+    #[arg(long)]
+    pub bin_dir: Option<PathBuf>,
+}
+
+/// The three stages, in start order (consumers first, so that no early frame meets no subscriber).
+pub const STAGES: [&str; 3] = ["detect", "infer", "ingest"];
+
+struct Proc {
+    name: &'static str,
+    child: Option<Child>,
+    generation: u32,
+    restarts: u32,
+    finished: bool,
+}
+
+/// A running pipeline.
+pub struct Launcher {
+    procs: Vec<Proc>,
+    bin_dir: PathBuf,
+    args: Vec<String>,
+    config: PipelineConfig,
+}
+
+fn send_signal(child: &Child, sig: i32) {
+    unsafe extern "C" {
+        fn kill(pid: i32, sig: i32) -> i32;
+    }
+    // SAFETY: plain syscall on our own child's pid.
+    unsafe { kill(child.id() as i32, sig) };
+}
+
+const SIGINT: i32 = 2;
+
+impl Launcher {
+    /// Spawns the three processes with `config` and overrides.
+    pub fn start(a: &Args) -> Result<Self> {
+        let mut config = PipelineConfig::load(&a.config)?;
+        let mut args = vec!["--config".to_string(), a.config.display().to_string()];
+        if let Some(p) = &a.prefix {
+            args.extend(["--prefix".into(), p.clone()]);
+            config.ipc.prefix = p.clone();
+        }
+        if let Some(f) = a.frames {
+            args.extend(["--frames".into(), f.to_string()]);
+            config.source.frames = f;
+        }
+        if let Some(r) = a.rate {
+            args.extend(["--rate".into(), r.to_string()]);
+            config.source.rate_hz = r;
+        }
+        let bin_dir = match &a.bin_dir {
+            Some(d) => d.clone(),
+            None => std::env::current_exe()?
+                .parent()
+                .context("executable has no directory")?
+                .to_path_buf(),
+        };
+        let mut l = Self {
+            procs: STAGES
+                .iter()
+                .map(|n| Proc {
+                    name: n,
+                    child: None,
+                    generation: 0,
+                    restarts: 0,
+                    finished: false,
+                })
+                .collect(),
+            bin_dir,
+            args,
+            config,
+        };
+        for i in 0..l.procs.len() {
+            l.spawn(i)?;
+        }
+        Ok(l)
+    }
+
+    /// The effective config.
+    pub fn config(&self) -> &PipelineConfig {
+        &self.config
+    }
+
+    fn spawn(&mut self, i: usize) -> Result<()> {
+        let p = &mut self.procs[i];
+        let exe = self.bin_dir.join(format!("velofcn-{}", p.name));
+        let child = Command::new(&exe)
+            .args(&self.args)
+            .args(["--generation", &p.generation.to_string()])
+            .spawn()
+            .with_context(|| format!("starting {} (build it with `cargo build`)", exe.display()))?;
+        tracing::info!(
+            process = p.name,
+            pid = child.id(),
+            generation = p.generation,
+            "started"
+        );
+        p.child = Some(child);
+        Ok(())
+    }
+
+    /// Pids of the running processes, by stage name.
+    pub fn pids(&self) -> Vec<(&'static str, u32)> {
+        self.procs
+            .iter()
+            .filter_map(|p| Some((p.name, p.child.as_ref()?.id())))
+            .collect()
+    }
+
+    /// Checks the processes once: reports a death and restarts per policy. Returns `false`
+    /// when the pipeline is over (ingest finished its frames, or a process died under
+    /// `restart = "never"` / past `max_restarts`).
+    pub fn poll(&mut self) -> Result<bool> {
+        let policy = self.config.launch.clone();
+        for i in 0..self.procs.len() {
+            let status: Option<ExitStatus> = match self.procs[i].child.as_mut() {
+                Some(c) => c.try_wait()?,
+                None => None,
+            };
+            let Some(status) = status else { continue };
+            let p = &mut self.procs[i];
+            p.child = None;
+            if status.success() {
+                tracing::info!(process = p.name, "exited normally");
+                p.finished = true;
+                if p.name == "ingest" {
+                    return Ok(false);
+                }
+                continue;
+            }
+            tracing::error!(process = p.name, %status, restarts = p.restarts, "process died");
+            if policy.restart == RestartPolicy::Never || p.restarts >= policy.max_restarts {
+                bail!("{} died ({status}); restart policy gives up", p.name);
+            }
+            p.restarts += 1;
+            p.generation += 1;
+            std::thread::sleep(Duration::from_millis(policy.restart_delay_ms));
+            self.spawn(i)?;
+        }
+        Ok(true)
+    }
+
+    /// Supervises until `stop` is set or the pipeline is over, then stops every process.
+    pub fn supervise(&mut self, stop: &AtomicBool) -> Result<()> {
+        let r = loop {
+            if stop.load(Ordering::SeqCst) {
+                break Ok(());
+            }
+            match self.poll() {
+                Ok(true) => std::thread::sleep(Duration::from_millis(50)),
+                Ok(false) => {
+                    // Let the last frames drain through infer and detect.
+                    std::thread::sleep(Duration::from_millis(1000));
+                    break Ok(());
+                }
+                Err(e) => break Err(e),
+            }
+        };
+        self.stop();
+        r
+    }
+
+    /// Sends SIGINT to every process, waits `stop_timeout_ms`, then SIGKILLs what is left.
+    pub fn stop(&mut self) {
+        for p in &self.procs {
+            if let Some(c) = &p.child {
+                send_signal(c, SIGINT);
+            }
+        }
+        let deadline = Instant::now() + Duration::from_millis(self.config.launch.stop_timeout_ms);
+        for p in &mut self.procs {
+            if let Some(mut c) = p.child.take() {
+                loop {
+                    match c.try_wait() {
+                        Ok(Some(s)) => {
+                            tracing::info!(process = p.name, %s, "stopped");
+                            break;
+                        }
+                        Ok(None) if Instant::now() < deadline => {
+                            std::thread::sleep(Duration::from_millis(20))
+                        }
+                        _ => {
+                            tracing::warn!(process = p.name, "did not stop in time: killed");
+                            let _ = c.kill();
+                            let _ = c.wait();
+                            break;
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+impl Drop for Launcher {
+    fn drop(&mut self) {
+        self.stop();
+    }
+}
+
+/// Installs the Ctrl-C handler of the `velofcn` process (ctrlc owns SIGINT/SIGTERM).
+pub fn stop_flag() -> Result<Arc<AtomicBool>> {
+    let stop = Arc::new(AtomicBool::new(false));
+    let s = stop.clone();
+    ctrlc::set_handler(move || s.store(true, Ordering::SeqCst))?;
+    Ok(stop)
+}
+
+/// `velofcn launch`.
+pub fn run(a: Args) -> Result<()> {
+    let stop = stop_flag()?;
+    let mut l = Launcher::start(&a)?;
+    tracing::info!(pids = ?l.pids(), config = %Path::new(&a.config).display(), "pipeline running; Ctrl-C stops it");
+    l.supervise(&stop)
+}
