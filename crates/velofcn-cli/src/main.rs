@@ -4,6 +4,7 @@
 
 mod inspect;
 mod picture;
+mod simulate;
 
 use clap::{Parser, Subcommand};
 
@@ -35,6 +36,8 @@ enum Command {
     Eval(eval::Args),
     // About and long help come from `InspectArgs` (a doc comment here would replace them).
     Inspect(inspect::InspectArgs),
+    // About and long help come from `simulate::Args`.
+    Simulate(simulate::Args),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -49,5 +52,6 @@ fn main() -> anyhow::Result<()> {
         Command::Profile(a) => profile::run(a),
         Command::Eval(args) => eval::run(args),
         Command::Inspect(a) => inspect::run(a),
+        Command::Simulate(a) => simulate::run(a),
     }
 }
