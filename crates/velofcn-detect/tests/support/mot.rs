@@ -25,6 +25,8 @@ impl Mot {
 #[derive(Default)]
 pub struct MotCounter {
     pub mot: Mot,
+    /// The switches seen: (object id, previous track id, new track id).
+    pub switches: Vec<(u64, u64, u64)>,
     last: HashMap<u64, u64>,
 }
 
@@ -69,6 +71,7 @@ impl MotCounter {
                 && prev != tracks[t].id
             {
                 self.mot.idsw += 1;
+                self.switches.push((oid, prev, tracks[t].id));
             }
         }
         self.mot.gt += truth.len();

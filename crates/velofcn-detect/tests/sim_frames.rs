@@ -1,0 +1,111 @@
+//! The detector and tracker on frames of `velofcn-sim` (ray-cast HDL-64E scans), with the perfect network made
+//! by `velofcn_geom::fill_targets` (Cars positive, Vans and Trucks ignored, as in training).
+//! `cargo test -p velofcn-detect --test sim_frames -- --nocapture` prints the counts.
+
+#[path = "support/maps.rs"]
+mod maps;
+#[path = "support/mot.rs"]
+mod mot;
+
+use maps::*;
+use velofcn_detect::{DetectConfig, Detector, Tracker, TrackerConfig};
+use velofcn_geom::Box3;
+use velofcn_kitti::ObjectType;
+use velofcn_sim::{SimConfig, SimFrame, Simulator};
+
+fn split(f: &SimFrame) -> (Vec<Box3>, Vec<u64>, Vec<Box3>) {
+    let (mut cars, mut ids, mut ignored) = (Vec::new(), Vec::new(), Vec::new());
+    for o in &f.objects {
+        match o.kind {
+            ObjectType::Car => {
+                cars.push(o.bbox);
+                ids.push(o.track_id);
+            }
+            ObjectType::Van | ObjectType::Truck => ignored.push(o.bbox),
+            _ => {}
+        }
+    }
+    (cars, ids, ignored)
+}
+
+#[test]
+fn perfect_network_recovers_every_simulated_car_once() {
+    let proj = default_projector();
+    let mut sim = Simulator::new(SimConfig::default(), 2024).unwrap();
+    let mut det = Detector::new(DetectConfig::default()).unwrap();
+    let (mut recovered, mut worst) = (0, 1.0f64);
+    for i in 0..4 {
+        let f = sim.frame(i);
+        let (cars, _, ignored) = split(&f);
+        let m = perfect_maps(&proj, &f.points, &cars, &ignored);
+        let per = points_per_car(&m, cars.len());
+        let dets: Vec<Box3> = det
+            .detect(&m.map.data, m.map.rows, m.map.cols, &m.objectness, &m.boxes)
+            .unwrap()
+            .iter()
+            .map(|d| d.bbox)
+            .collect();
+        let (matched, unmatched) = match_bev(&cars, &dets, 0.5);
+        assert_eq!(unmatched, 0, "frame {i}: a duplicate or spurious detection");
+        for (c, (mm, &np)) in matched.iter().zip(&per).enumerate() {
+            if np >= 5 {
+                let (_, iou) =
+                    mm.unwrap_or_else(|| panic!("frame {i}: car {c} with {np} points missed"));
+                assert!(iou >= 0.9, "frame {i}: car {c} IoU {iou}");
+                worst = worst.min(iou);
+                recovered += 1;
+            }
+        }
+    }
+    println!(
+        "sim perfect network: {recovered} cars with >= 5 points recovered, worst BEV IoU {worst:.4}"
+    );
+    assert!(recovered >= 8, "too few cars in view: {recovered}");
+}
+
+/// The sequence has parked and moving cars, some hidden for several frames behind others; a car hidden longer
+/// than `max_age` frames comes back under a new id (a switch in CLEAR-MOT terms).
+#[test]
+fn tracker_on_a_simulated_sequence() {
+    let proj = default_projector();
+    let sim = Simulator::new(SimConfig::default(), 77).unwrap();
+    let mut det = Detector::new(DetectConfig::default()).unwrap();
+    for max_age in [2, 10] {
+        let mut seq = sim.sequence(0);
+        let mut tracker = Tracker::new(TrackerConfig {
+            max_age,
+            ..Default::default()
+        })
+        .unwrap();
+        let mut counter = mot::MotCounter::default();
+        for k in 0..30 {
+            let f = seq.frame(k);
+            let (cars, ids, ignored) = split(&f);
+            let m = perfect_maps(&proj, &f.points, &cars, &ignored);
+            let per = points_per_car(&m, cars.len());
+            let dets = det
+                .detect(&m.map.data, m.map.rows, m.map.cols, &m.objectness, &m.boxes)
+                .unwrap();
+            let out = tracker.update(dets, k as f64 * 0.1);
+            // Truth: the cars the detector can see (>= 5 points in the front view).
+            let truth: Vec<(u64, Box3)> = (0..cars.len())
+                .filter(|&c| per[c] >= 5)
+                .map(|c| (ids[c], cars[c]))
+                .collect();
+            counter.frame(&truth, out, 2.0);
+        }
+        let m = counter.mot;
+        println!(
+            "sim sequence (30 frames, perfect network, max_age {max_age}): {m:?} MOTA {:.3} switches {:?}",
+            m.mota(),
+            counter.switches
+        );
+        assert!(m.gt > 30, "{m:?}");
+        assert_eq!(m.fp, 0, "{m:?}");
+        assert!(m.idsw * 50 < m.matches, "{m:?}");
+        if max_age >= 10 {
+            // Long enough to bridge this sequence's occlusions: no switch at all.
+            assert_eq!(m.idsw, 0, "{m:?}");
+        }
+    }
+}
