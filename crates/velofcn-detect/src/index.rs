@@ -17,24 +17,25 @@
 //! `r_j = ||x_j - g||`, sorted. For a query `x` at `d = ||x - g||` the triangle inequality gives
 //! `| d - r_j | <= ||x - x_j|| <= d + r_j`, so members with `r_j < delta - d` are neighbours without a distance
 //! computation, and members with `r_j <= d - delta` or `r_j >= d + delta` are not; only the annulus between is
-//! checked exactly. Each bound is tightened by `EPS` = 1e-6 m, far above the f64 rounding of these norms for
-//! coordinates up to 1e6 m, so a pruned decision always agrees with the exact check [`dist2`] `< delta^2` that
-//! the quadratic reference [`neighbour_counts_naive`] uses. Tight clusters (the common case: the candidates of
+//! checked exactly. Vectors are rounded to f32 (the box map's precision) and the exact check is the f32
+//! [`dist2`] `< delta^2` that the quadratic reference [`neighbour_counts_naive`] also uses; the bounds are
+//! computed in f64 from the same rounded values and tightened by `1e-4 delta`, far above the relative error of
+//! the f32 distance (about 2e-6: differences of f32 values close to each other are exact, and 24 squares and
+//! adds round by at most ~24 ulp), so a pruned decision always agrees with the exact check. Tight clusters (the common case: the candidates of
 //! one car) cost a few binary searches per candidate and cell instead of one distance per pair.
 
 /// Length of a candidate's corner vector (8 corners x 3).
 pub const CODE: usize = 24;
 
-const EPS: f64 = 1.0e-6;
 const OFF: i64 = 1 << 20;
 const LIM: i64 = OFF - 1;
 
-/// Squared L2 distance of two corner vectors; the one exact check both the index and the reference use. Eight
-/// independent partial sums (a fixed order, so the result is deterministic) let the compiler vectorise it and
-/// keep it off the add-latency chain.
+/// Squared L2 distance of two corner vectors in f32, the one exact check both the index and the reference use
+/// (vectors are rounded to f32 first, the precision of the network's box map). Eight independent partial sums
+/// in a fixed order keep it deterministic, vectorised and off the add-latency chain.
 #[inline]
-pub fn dist2(a: &[f64; CODE], b: &[f64; CODE]) -> f64 {
-    let mut acc = [0.0f64; 8];
+pub fn dist2(a: &[f32; CODE], b: &[f32; CODE]) -> f32 {
+    let mut acc = [0.0f32; 8];
     for chunk in 0..3 {
         for l in 0..8 {
             let d = a[8 * chunk + l] - b[8 * chunk + l];
@@ -44,11 +45,29 @@ pub fn dist2(a: &[f64; CODE], b: &[f64; CODE]) -> f64 {
     ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7]))
 }
 
-/// The reference: `counts[i] = #{ j : dist2(v_i, v_j) < delta^2 }`, quadratic in `vecs.len()`.
+/// A corner vector rounded to f32, as the index stores it.
+#[inline]
+pub fn to_f32(v: &[f64; CODE]) -> [f32; CODE] {
+    v.map(|x| x as f32)
+}
+
+#[inline]
+fn dist_f64(a: &[f64; CODE], b: &[f64; CODE]) -> f64 {
+    let mut acc = [0.0f64; 4];
+    for k in 0..CODE {
+        let d = a[k] - b[k];
+        acc[k % 4] += d * d;
+    }
+    ((acc[0] + acc[1]) + (acc[2] + acc[3])).sqrt()
+}
+
+/// The reference: `counts[i] = #{ j : dist2(v_i, v_j) < delta^2 }` on the f32-rounded vectors, quadratic in
+/// `vecs.len()`.
 pub fn neighbour_counts_naive(vecs: &[[f64; CODE]], delta: f64) -> Vec<u32> {
-    let d2 = delta * delta;
-    vecs.iter()
-        .map(|a| vecs.iter().filter(|b| dist2(a, b) < d2).count() as u32)
+    let d2 = (delta * delta) as f32;
+    let v: Vec<[f32; CODE]> = vecs.iter().map(to_f32).collect();
+    v.iter()
+        .map(|a| v.iter().filter(|b| dist2(a, b) < d2).count() as u32)
         .collect()
 }
 
@@ -65,8 +84,9 @@ struct Cell {
 pub struct NeighbourIndex {
     /// `(cell key, radius, input index)`, sorted by key then radius.
     entries: Vec<(u64, f64, u32)>,
-    /// Corner vectors in `entries` order.
-    sorted: Vec<[f64; CODE]>,
+    /// Corner vectors rounded to f32, in `entries` order, and the same values in f64 for the bounds.
+    sorted: Vec<[f32; CODE]>,
+    exact: Vec<[f64; CODE]>,
     cells: Vec<Cell>,
     /// Counts in `entries` order, and a difference array for the range increments of sure neighbours.
     local: Vec<u32>,
@@ -107,6 +127,7 @@ impl NeighbourIndex {
         counts.resize(vecs.len(), 0);
         self.entries.clear();
         self.sorted.clear();
+        self.exact.clear();
         self.cells.clear();
         if vecs.is_empty() {
             return;
@@ -126,7 +147,7 @@ impl NeighbourIndex {
             let mut end = start;
             let mut centroid = [0.0; CODE];
             while end < self.entries.len() && self.entries[end].0 == key {
-                let v = &vecs[self.entries[end].2 as usize];
+                let v = &to_f32(&vecs[self.entries[end].2 as usize]).map(f64::from);
                 for k in 0..CODE {
                     centroid[k] += v[k];
                 }
@@ -135,7 +156,7 @@ impl NeighbourIndex {
             let m = (end - start) as f64;
             centroid.iter_mut().for_each(|c| *c /= m);
             for e in &mut self.entries[start..end] {
-                e.1 = dist2(&vecs[e.2 as usize], &centroid).sqrt();
+                e.1 = dist_f64(&to_f32(&vecs[e.2 as usize]).map(f64::from), &centroid);
             }
             self.entries[start..end]
                 .sort_unstable_by(|a, b| a.1.total_cmp(&b.1).then(a.2.cmp(&b.2)));
@@ -148,8 +169,12 @@ impl NeighbourIndex {
             start = end;
         }
         self.sorted
-            .extend(self.entries.iter().map(|e| vecs[e.2 as usize]));
-        let d2 = delta * delta;
+            .extend(self.entries.iter().map(|e| to_f32(&vecs[e.2 as usize])));
+        self.exact
+            .extend(self.sorted.iter().map(|v| v.map(f64::from)));
+        let d2 = (delta * delta) as f32;
+        // Pruning margin: far above the f32 rounding of dist2 (relative ~2e-6) and the f64 rounding of the bounds.
+        let eps = 1.0e-4 * delta;
         let n = vecs.len();
         self.local.clear();
         self.local.resize(n, 0);
@@ -162,7 +187,7 @@ impl NeighbourIndex {
             // cell with the lower index.
             for &b in &neigh[..nn] {
                 if b >= a {
-                    self.count_pairs(a, b, delta, d2);
+                    self.count_pairs(a, b, delta, d2, eps);
                 }
             }
         }
@@ -205,20 +230,20 @@ impl NeighbourIndex {
     /// Decides every pair (member of cell `a`, member of cell `b`) once, pruned by the triangle inequality (see
     /// the module page), and adds each neighbour pair to both members' counts. For `a == b` only pairs of
     /// distinct members, each once.
-    fn count_pairs(&mut self, a: usize, b: usize, delta: f64, d2: f64) {
+    fn count_pairs(&mut self, a: usize, b: usize, delta: f64, d2: f32, eps: f64) {
         let (ca, cb) = (&self.cells[a], &self.cells[b]);
         let ents = &self.entries[cb.start..cb.end];
         let r_max = ents[ents.len() - 1].1;
         for p in ca.start..ca.end {
             let x = &self.sorted[p];
-            let d = dist2(x, &cb.centroid).sqrt();
-            if d - r_max >= delta + EPS {
+            let d = dist_f64(&self.exact[p], &cb.centroid);
+            if d - r_max >= delta + eps {
                 continue;
             }
             let first = if a == b { p - cb.start + 1 } else { 0 };
-            let sure_in = ents.partition_point(|e| e.1 < delta - d - EPS);
-            let sure_out_low = ents.partition_point(|e| e.1 <= d - delta - EPS);
-            let sure_out_high = ents.partition_point(|e| e.1 < d + delta + EPS);
+            let sure_in = ents.partition_point(|e| e.1 < delta - d - eps);
+            let sure_out_low = ents.partition_point(|e| e.1 <= d - delta - eps);
+            let sure_out_high = ents.partition_point(|e| e.1 < d + delta + eps);
             if sure_in > first {
                 self.local[p] += (sure_in - first) as u32;
                 self.diff[cb.start + first] += 1;
