@@ -113,9 +113,25 @@ impl ConvGeom {
 /// # Panics
 /// When the slice lengths do not match `g` (an internal invariant).
 pub fn im2col(g: &ConvGeom, x: &[f32], scale: &[f32], col: &mut [f32]) {
-    assert!(x.len() == g.cin * g.hi * g.wi && col.len() == g.col_rows() * g.col_cols());
+    im2col_rows(g, x, scale, 0, g.ho, col);
+}
+
+/// [`im2col`] restricted to output rows `oy0..oy1`: `col` is `[cin*kh*kw, (oy1 - oy0) * wo]`.
+///
+/// # Panics
+/// When the slice lengths do not match `g` or the row range is outside `0..ho` (an internal invariant).
+pub fn im2col_rows(
+    g: &ConvGeom,
+    x: &[f32],
+    scale: &[f32],
+    oy0: usize,
+    oy1: usize,
+    col: &mut [f32],
+) {
+    assert!(oy0 <= oy1 && oy1 <= g.ho);
+    let p = (oy1 - oy0) * g.wo;
+    assert!(x.len() == g.cin * g.hi * g.wi && col.len() == g.col_rows() * p);
     assert!(scale.is_empty() || scale.len() == g.cin);
-    let p = g.col_cols();
     for ci in 0..g.cin {
         let s = if scale.is_empty() { 1.0 } else { scale[ci] };
         let plane = &x[ci * g.hi * g.wi..(ci + 1) * g.hi * g.wi];
@@ -124,8 +140,8 @@ pub fn im2col(g: &ConvGeom, x: &[f32], scale: &[f32], col: &mut [f32]) {
                 let row = (ci * g.kh + ky) * g.kw + kx;
                 let dst = &mut col[row * p..(row + 1) * p];
                 let (lo, hi) = g.valid_cols(kx);
-                for oy in 0..g.ho {
-                    let d = &mut dst[oy * g.wo..(oy + 1) * g.wo];
+                for oy in oy0..oy1 {
+                    let d = &mut dst[(oy - oy0) * g.wo..(oy - oy0 + 1) * g.wo];
                     let Some(iy) = g.in_row(oy, ky) else {
                         d.fill(0.0);
                         continue;

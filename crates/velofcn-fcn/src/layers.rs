@@ -4,8 +4,9 @@
 //! tested against.
 
 use crate::gemm::{gemm, rm, rm_mut};
-use crate::geom::{ConvGeom, col2im_add, im2col};
+use crate::geom::{ConvGeom, col2im_add, im2col, im2col_rows};
 use faer::Par;
+use faer::reborrow::ReborrowMut;
 
 /// `y = b + v` then ReLU (`v < 0 -> 0`; NaN passes through) on a `[c, p]` buffer.
 pub(crate) fn bias_act(y: &mut [f32], b: &[f32], relu: bool) {
@@ -18,7 +19,25 @@ pub(crate) fn bias_act(y: &mut [f32], b: &[f32], relu: bool) {
     }
 }
 
-/// Conv forward on one image: `y[cout, ho*wo] = act(W[cout, cin*kh*kw] * im2col(scale * x) + b)`.
+/// Target number of output pixels of one conv GEMM block (its im2col block stays in L2).
+const CONV_BLOCK_COLS: usize = 256;
+
+/// Output rows per conv block with `workers` parallel workers.
+fn conv_block_rows(g: &ConvGeom, workers: usize) -> usize {
+    (CONV_BLOCK_COLS / g.wo)
+        .max(1)
+        .min(g.ho.div_ceil(workers.max(1)))
+        .max(1)
+}
+
+/// im2col scratch [`conv_forward`] needs for up to `workers` parallel workers.
+pub fn conv_col_len(g: &ConvGeom, workers: usize) -> usize {
+    workers.max(1) * g.col_rows() * conv_block_rows(g, 1) * g.wo
+}
+
+/// Conv forward on one image: `y[cout, ho*wo] = act(W[cout, cin*kh*kw] * im2col(scale * x) + b)`, computed in
+/// blocks of output rows (im2col of the block, one GEMM, bias and ReLU) so the block stays in L2. With `par` of
+/// degree > 1 the blocks are split over that many rayon tasks (as many as `col` has room for).
 #[allow(clippy::too_many_arguments)]
 pub fn conv_forward(
     g: &ConvGeom,
@@ -31,17 +50,47 @@ pub fn conv_forward(
     y: &mut [f32],
     par: Par,
 ) {
+    use rayon::prelude::*;
     let (k, p) = (g.col_rows(), g.col_cols());
-    let col = &mut col[..k * p];
-    im2col(g, x, scale, col);
-    gemm(
-        rm_mut(y, g.cout, p),
-        false,
-        rm(w, g.cout, k),
-        rm(col, k, p),
-        par,
-    );
-    bias_act(&mut y[..g.cout * p], b, relu);
+    let slot = k * conv_block_rows(g, 1) * g.wo;
+    let workers = par
+        .degree()
+        .clamp(1, 2)
+        .min((col.len() / slot.max(1)).max(1));
+    let rows = conv_block_rows(g, workers);
+    let blocks = g.ho.div_ceil(rows);
+    let per = blocks.div_ceil(workers);
+    // Column ranges [r0*wo, r1*wo) of y, one per worker, as disjoint matrix views.
+    let wm = rm(w, g.cout, k);
+    let work = |(wi, (c, mut yv)): (usize, (&mut [f32], faer::MatMut<'_, f32>))| {
+        let r_start = wi * per * rows;
+        for blk in wi * per..((wi + 1) * per).min(blocks) {
+            let (r0, r1) = (blk * rows, ((blk + 1) * rows).min(g.ho));
+            let n = (r1 - r0) * g.wo;
+            let c = &mut c[..k * n];
+            im2col_rows(g, x, scale, r0, r1, c);
+            let mut dst = yv.rb_mut().subcols_mut((r0 - r_start) * g.wo, n);
+            gemm(dst.rb_mut(), false, wm, rm(c, k, n), Par::Seq);
+            for (co, row) in dst.row_iter_mut().enumerate() {
+                for v in row.iter_mut() {
+                    let t = *v + b[co];
+                    *v = if relu && t < 0.0 { 0.0 } else { t };
+                }
+            }
+        }
+    };
+    let mut ym = rm_mut(y, g.cout, p);
+    if workers == 1 {
+        work((0, (&mut col[..slot], ym)));
+        return;
+    }
+    let split_col = (per * rows * g.wo).min(p);
+    let (y0, y1) = ym.rb_mut().split_at_col_mut(split_col);
+    let (c0, c1) = col.split_at_mut(slot);
+    // Two workers at most here: the machine this targets has 2 cores; more would need a recursive split.
+    [(0, (c0, y0)), (1, (&mut c1[..slot], y1))]
+        .into_par_iter()
+        .for_each(work);
 }
 
 /// Conv backward on one image, given `dy` = dL/d(pre-activation) `[cout, ho*wo]`:
@@ -310,12 +359,14 @@ mod tests {
             let x = noise(s.cin * s.hi * s.wi, seed);
             let w = noise(s.weight_len(), seed + 1);
             let b = noise(s.cout(), seed + 2);
-            let mut col = vec![0.0; g.col_rows() * g.col_cols()];
-            let mut y = vec![f32::NAN; s.cout() * s.ho * s.wo];
-            conv_forward(&g, &x, &[], &w, &b, act, &mut col, &mut y, Par::Seq);
             let mut want = reference::conv(&s, &x, &w, &b);
             if act { relu(&mut want); }
-            close(&y, &want, 1e-5)?;
+            for (par, workers) in [(Par::Seq, 1), (Par::rayon(2), 2), (Par::rayon(2), 1)] {
+                let mut col = vec![0.0; conv_col_len(&g, workers)];
+                let mut y = vec![f32::NAN; s.cout() * s.ho * s.wo];
+                conv_forward(&g, &x, &[], &w, &b, act, &mut col, &mut y, par);
+                close(&y, &want, 1e-5)?;
+            }
         }
 
         #[test]

@@ -83,7 +83,7 @@ impl Forward {
             .iter()
             .zip(&shapes)
             .filter(|(id, _)| !id.is_deconv())
-            .map(|(_, s)| ConvGeom::conv(s).col_rows() * ConvGeom::conv(s).col_cols())
+            .map(|(_, s)| crate::layers::conv_col_len(&ConvGeom::conv(s), workers))
             .max()
             .unwrap_or(0);
         Ok(Self {
