@@ -45,7 +45,7 @@ pub enum Criterion {
 /// Image: axis-aligned boxes, 0 when the intersection has no positive width or height. BEV and 3D use the
 /// devkit's box geometry ([`Object::devkit_box`]) with exact polygon clipping (`velofcn_geom`); the 3D vertical
 /// overlap is `max(0, min(t2d, t2g) - max(t2d - hd, t2g - hg))` over volumes `h * w * l`, exactly as in the
-/// devkit, so a DontCare line (dimensions -1, location -1000) overlaps nothing in BEV and 3D.
+/// devkit, so a DontCare line (dimensions -1, location -1000) swallows no real detection in BEV and 3D.
 pub fn overlap(d: &Object, g: &Object, metric: Metric, criterion: Criterion) -> f64 {
     match metric {
         Metric::Image => image_overlap(&d.bbox, &g.bbox, criterion),
