@@ -359,7 +359,7 @@ pub fn vegetation(rng: &mut ChaCha8Rng) -> Model {
         reflectance: rng.random_range(0.3..0.45),
         spread: 0.12,
         surface: Surface::Foliage {
-            mean_free_path: rng.random_range(0.25..0.8),
+            mean_free_path: rng.random_range(0.4..1.5),
         },
     };
     if rng.random_bool(0.3) {

@@ -307,3 +307,65 @@ fn bad_configs_are_rejected() {
     cfg.scene.vehicle_range = [30.0, 10.0];
     assert!(Simulator::new(cfg, 1).is_err());
 }
+
+#[test]
+fn foliage_is_noisy_and_partly_transparent() {
+    use velofcn_sim::shape::{Material, Shape, Surface};
+    let cfg = SimConfig::default();
+    let leaves = Material {
+        reflectance: 0.4,
+        spread: 0.1,
+        surface: Surface::Foliage {
+            mean_free_path: 1.5,
+        },
+    };
+    let crown = models::Model {
+        kind: None,
+        parts: vec![models::Part {
+            shape: Shape::Ellipsoid {
+                c: [0.0, 0.0, 2.5],
+                r: [1.5, 1.5, 1.5],
+                rot: [1.0, 0.0],
+            },
+            material: leaves,
+        }],
+        size: [3.0, 3.0, 4.0],
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let wall = models::building(&mut rng, 30.0, 1.0);
+    let mut wall = actor(wall, 20.0, 0.0, 2);
+    wall.yaw = std::f64::consts::FRAC_PI_2;
+    let world = flat_world(vec![actor(crown, 10.0, 0.0, 1), wall]);
+    let mut scene = Scene {
+        ground: world.ground,
+        prims: Vec::new(),
+        objects: Vec::new(),
+    };
+    world.scene_at(0.0, &mut scene);
+    let mut points = Vec::new();
+    Caster::new(&cfg.sensor).cast(&scene, &mut rng, &mut points);
+    // Rays through the crown's silhouette (elevation above 0 at 10 m: the crown spans z 1..4 above the ground).
+    let through: Vec<_> = points
+        .iter()
+        .filter(|p| {
+            p[1].atan2(p[0]).abs() < 0.1
+                && (p[2] as f64).atan2((p[0] as f64).hypot(p[1] as f64)) > 0.0
+        })
+        .collect();
+    let in_crown: Vec<f32> = through
+        .iter()
+        .filter(|p| p[0] < 12.0)
+        .map(|p| p[0])
+        .collect();
+    let at_wall = through.iter().filter(|p| p[0] > 19.0).count();
+    assert!(
+        in_crown.len() > 20 && at_wall > 5,
+        "{} in the crown, {at_wall} at the wall behind",
+        in_crown.len()
+    );
+    // Returns are spread through the crown's depth, not on one surface.
+    let (lo, hi) = in_crown
+        .iter()
+        .fold((f32::MAX, f32::MIN), |(a, b), &x| (a.min(x), b.max(x)));
+    assert!(hi - lo > 0.8, "crown returns span {lo}..{hi}");
+}
