@@ -10,7 +10,7 @@
 //! - Panels (c) and (d) ([`bev_png`]): bird's-eye view, lidar x forward pointing up the picture, y left pointing
 //!   left, sensor at the bottom centre, grid every 10 m. Points dark grey ([`POINTS`]); ground-truth cars green
 //!   ([`GROUND_TRUTH`]), other ground truth (Van, Truck) olive ([`GROUND_TRUTH_OTHER`]); candidate boxes thin red
-//!   ([`CANDIDATE`]); boxes after NMS thick blue ([`DETECTION`]). A box's heading is a line from its centre to its
+//!   ([`CANDIDATE`]); boxes after NMS thick blue ([`DETECTION`]); the ground truth is drawn over them. A box's heading is a line from its centre to its
 //!   front edge.
 
 mod canvas;

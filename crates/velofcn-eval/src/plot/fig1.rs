@@ -32,8 +32,8 @@ pub const DEPTH_FAR_M: f64 = 80.0;
 ///
 /// (a) the d channel, one cell = 2 x 4 pixels, near bright / far ([`DEPTH_FAR_M`]) dark, empty cells black;
 /// (b) the vehicle confidence 0..1 on the same grid (empty cells black); (c) and (d) a bird's-eye view
-/// ([`BevView::default`]) of the map's points with the ground truth, then the candidates (c) or the detections (d)
-/// on top. Colours: see [`crate::plot`].
+/// ([`BevView::default`]) of the map's points, the candidates (c) or the detections (d), and the ground truth
+/// drawn last so that it stays visible. Colours: see [`crate::plot`].
 pub fn write_fig1(dir: &Path, prefix: &str, fig: &Fig1<'_>) -> Result<[PathBuf; 4], EvalError> {
     let (rows, cols) = (fig.map.rows(), fig.map.cols());
     let mask = fig.map.plane(Plane::Mask);
@@ -82,13 +82,13 @@ pub fn write_fig1(dir: &Path, prefix: &str, fig: &Fig1<'_>) -> Result<[PathBuf; 
         color: CANDIDATE,
         thick: 1,
     };
-    bev_png(&paths[2], &view, &points, &[gt[0], gt[1], cand])?;
+    bev_png(&paths[2], &view, &points, &[cand, gt[0], gt[1]])?;
     let det = BoxLayer {
         boxes: fig.detections,
         color: DETECTION,
         thick: 3,
     };
-    bev_png(&paths[3], &view, &points, &[gt[0], gt[1], det])?;
+    bev_png(&paths[3], &view, &points, &[det, gt[0], gt[1]])?;
     Ok(paths)
 }
 
