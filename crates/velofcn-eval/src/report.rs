@@ -114,7 +114,9 @@ pub struct Report {
 ///
 /// `frames[k] = (ground truth, detections)` of one image. AOS is computed unless some detection (of any class)
 /// has `alpha == -10`, as in the devkit; unlike the devkit it is reported for BEV and 3D as well (the devkit
-/// reports AOS in image space only; its image-space AOS is the one to compare).
+/// reports AOS in image space only; its image-space AOS is the one to compare). Where the devkit would skip a
+/// metric because no Car detection qualifies for it (`eval_image` / `eval_ground` / `eval_3d` false), this
+/// reports AP 0 with the counts.
 pub fn evaluate(frames: &[(Vec<Object>, Vec<Object>)]) -> Report {
     let compute_aos = !frames.iter().flat_map(|f| &f.1).any(|d| d.alpha == -10.0);
     let mut results = Vec::new();
