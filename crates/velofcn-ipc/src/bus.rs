@@ -165,3 +165,23 @@ impl Bus {
             })
     }
 }
+
+/// Names of the iceoryx2 services of this host whose name starts with `prefix` (all kinds:
+/// publish-subscribe and event). Used to check that a stopped pipeline left nothing behind.
+pub fn services_with_prefix(prefix: &str) -> Result<Vec<String>, IpcError> {
+    use iceoryx2::service::Service as _;
+    let mut names = Vec::new();
+    ipc::Service::list(Config::global_config(), |details| {
+        let name = details.static_details.name().to_string();
+        if name.starts_with(prefix) {
+            names.push(name);
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| IpcError::Service {
+        topic: prefix.into(),
+        detail: format!("list: {e:?}"),
+    })?;
+    names.sort();
+    Ok(names)
+}

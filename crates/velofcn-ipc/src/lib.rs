@@ -47,7 +47,7 @@ mod waiter;
 #[cfg(test)]
 mod tests;
 
-pub use bus::Bus;
+pub use bus::{Bus, services_with_prefix};
 pub use publisher::{MapLoan, MapPublisher, ObjectLoan, ObjectPublisher, PublishStats};
 pub use qos::{ICEORYX_HEADER_BYTES, TopicQos};
 pub use subscriber::{

@@ -212,3 +212,23 @@ fn shm_files() -> Vec<(String, u64)> {
         })
         .unwrap_or_default()
 }
+
+#[test]
+fn services_are_listed_by_prefix_and_vanish_with_their_ports() {
+    let p = prefix();
+    {
+        let a = Bus::new("a", &p).unwrap();
+        let _publisher =
+            ObjectPublisher::<Detections>::new(&a, topics::DETECTIONS, &TopicQos::default())
+                .unwrap();
+        let names = services_with_prefix(&p).unwrap();
+        assert_eq!(
+            names,
+            vec![
+                a.service_name(topics::DETECTIONS),
+                a.service_name(topics::DETECTIONS)
+            ]
+        );
+    }
+    assert!(services_with_prefix(&p).unwrap().is_empty());
+}

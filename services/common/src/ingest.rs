@@ -16,8 +16,8 @@ use crate::runtime::{StageEnv, setup, stopping};
 
 enum Source {
     Sim {
-        seq: velofcn_sim::SequenceSim,
-        frame: velofcn_sim::SimFrame,
+        seq: Box<velofcn_sim::SequenceSim>,
+        frame: Box<velofcn_sim::SimFrame>,
     },
     Kitti {
         dataset: velofcn_kitti::Dataset,
@@ -34,8 +34,8 @@ impl Source {
                 let sim =
                     velofcn_sim::Simulator::new(velofcn_sim::SimConfig::default(), c.source.seed)?;
                 Source::Sim {
-                    seq: sim.sequence(c.source.sequence),
-                    frame: velofcn_sim::SimFrame::default(),
+                    seq: Box::new(sim.sequence(c.source.sequence)),
+                    frame: Box::default(),
                 }
             }
             SourceKind::Kitti => {
