@@ -43,10 +43,24 @@ fn zeros(config: &FcnConfig) -> Vec<LayerParams> {
 }
 
 /// The network of Fig. 2: an [`FcnConfig`] and its parameters.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug)]
 pub struct Fcn {
     config: FcnConfig,
     layers: Vec<LayerParams>,
+    /// Globally unique per construction and per mutable access (clones share it while both are untouched),
+    /// so contexts can cache derived forms of the weights.
+    stamp: u64,
+}
+
+impl PartialEq for Fcn {
+    fn eq(&self, other: &Self) -> bool {
+        self.config == other.config && self.layers == other.layers
+    }
+}
+
+fn next_stamp() -> u64 {
+    static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
+    NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
 }
 
 impl Fcn {
@@ -80,7 +94,11 @@ impl Fcn {
                 *v = normal.sample(&mut rng);
             }
         }
-        Ok(Self { config, layers })
+        Ok(Self {
+            config,
+            layers,
+            stamp: next_stamp(),
+        })
     }
 
     /// Builds a model from explicit parameters, checking every length against the config.
@@ -109,7 +127,16 @@ impl Fcn {
                 });
             }
         }
-        Ok(Self { config, layers })
+        Ok(Self {
+            config,
+            layers,
+            stamp: next_stamp(),
+        })
+    }
+
+    /// Identifies the current parameter values: it changes on every [`Fcn::layers_mut`].
+    pub(crate) fn stamp(&self) -> u64 {
+        self.stamp
     }
 
     /// The config.
@@ -129,6 +156,7 @@ impl Fcn {
 
     /// Mutable parameters in [`LAYERS`] order (lengths must not be changed; optimizers use this).
     pub fn layers_mut(&mut self) -> &mut [LayerParams] {
+        self.stamp = next_stamp();
         &mut self.layers
     }
 }

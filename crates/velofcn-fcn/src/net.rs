@@ -39,7 +39,9 @@ pub(crate) struct Forward {
     xp: Vec<Vec<f32>>,
     col: Vec<f32>,
     tmp: Vec<f32>,
-    wt: Vec<f32>,
+    /// Tap-major deconv weights per layer, valid for the model with stamp `packed_for`.
+    wt: Vec<Vec<f32>>,
+    packed_for: u64,
 }
 
 impl Forward {
@@ -70,15 +72,10 @@ impl Forward {
             .max()
             .unwrap_or(0);
         let tmp = vec![0.0; tmp_len];
-        let wt = vec![
-            0.0;
-            plans
-                .iter()
-                .flatten()
-                .map(DeconvPlan::packed_len)
-                .max()
-                .unwrap_or(0)
-        ];
+        let wt = plans
+            .iter()
+            .map(|p| vec![0.0; p.as_ref().map_or(0, DeconvPlan::packed_len)])
+            .collect();
         let col_len = LAYERS
             .iter()
             .zip(&shapes)
@@ -99,6 +96,7 @@ impl Forward {
             col: vec![0.0; col_len],
             tmp,
             wt,
+            packed_for: 0,
         })
     }
 
@@ -146,8 +144,10 @@ impl Forward {
                 }
                 Some(plan) => {
                     let xp = &mut self.xp[li];
-                    let wt = &mut self.wt[..plan.packed_len()];
-                    plan.pack_weights(&p.weight, wt);
+                    let wt = &mut self.wt[li];
+                    if self.packed_for != fcn.stamp() {
+                        plan.pack_weights(&p.weight, wt);
+                    }
                     for n in 0..self.batch {
                         let mut c0 = 0;
                         for src in sources(id) {
@@ -163,6 +163,7 @@ impl Forward {
             }
             self.times[li] = t0.elapsed().as_secs_f64();
         }
+        self.packed_for = fcn.stamp();
         Ok(())
     }
 }

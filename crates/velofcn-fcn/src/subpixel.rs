@@ -5,8 +5,10 @@
 //! `dy = (ry + ph - ky) / sh` (exact). So each phase is a stride-1 correlation over the input. The input is
 //! copied once into a zero-bordered buffer `[cin, hp, wp]`; then for a tap, the input rows the phase needs are
 //! one contiguous range of the flattened plane (a "wide" grid of `wp` columns whose extra columns are computed
-//! and dropped), so each tap is a single GEMM `tmp[cout, len] += W_tap[cout, cin] * Xp[cin, start..start+len]`
-//! on strided views with no copy. The phase result is then scattered into the output with bias and ReLU.
+//! and dropped), so each tap is one GEMM `tmp[cout, n] += W_tap[cout, cin] * Xp[cin, start..start+n]` on a
+//! strided view with no copy (`W_tap` comes from a tap-major repack of the weights). Phases are processed in
+//! blocks of rows of about 1024 wide-grid columns, so both operands stay in L2, and each block is scattered into
+//! the output with bias and ReLU right after its GEMMs.
 
 use crate::config::LayerShape;
 use crate::gemm::{gemm, rm, rm_mut, strided};

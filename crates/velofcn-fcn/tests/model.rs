@@ -169,3 +169,22 @@ fn bad_input_is_an_error_and_nan_does_not_panic() {
         })
     ));
 }
+
+#[test]
+fn a_context_sees_weight_updates() {
+    // Contexts cache repacked weights; a mutation through layers_mut must invalidate them.
+    let mut fcn = Fcn::init(common::tiny(), 2).unwrap();
+    let input = common::noise(2 * H * W, 1, -3.0, 3.0);
+    let mut ctx = InferenceContext::new(fcn.config(), 1, H, W).unwrap();
+    let before = ctx.forward(&fcn, &input, Par::Seq).unwrap().boxes.to_vec();
+    let clone = fcn.clone();
+    fcn.layers_mut()[7]
+        .weight
+        .iter_mut()
+        .for_each(|w| *w *= 2.0);
+    let after = ctx.forward(&fcn, &input, Par::Seq).unwrap().boxes.to_vec();
+    let mut fresh = InferenceContext::new(fcn.config(), 1, H, W).unwrap();
+    assert_eq!(after, fresh.forward(&fcn, &input, Par::Seq).unwrap().boxes);
+    assert_ne!(before, after);
+    assert_eq!(before, ctx.forward(&clone, &input, Par::Seq).unwrap().boxes);
+}
