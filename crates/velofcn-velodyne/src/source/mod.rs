@@ -1,0 +1,206 @@
+//! Scan sources: the [`ScanSource`] trait, the packet-to-scan pipeline shared by all sources, and its counters.
+
+mod pcap;
+mod udp;
+
+pub use pcap::{Pace, PcapSource};
+pub use udp::UdpSource;
+
+use crate::calib::Calibration;
+use crate::decode::{Decoder, DecoderConfig};
+use crate::error::Result;
+use crate::packet::{POSITION_PACKET_SIZE, PacketError};
+use crate::scan::{Scan, ScanAssembler};
+
+/// Default UDP port of data packets.
+pub const DATA_PORT: u16 = 2368;
+/// Default UDP port of position packets.
+pub const POSITION_PORT: u16 = 8308;
+
+/// Something that yields scans: a pcap replay or a live socket.
+pub trait ScanSource {
+    /// The next complete scan; `Ok(None)` at the end of a capture, or when a live source's read timeout passes
+    /// with no scan completed.
+    fn next_scan(&mut self) -> Result<Option<Scan>>;
+    /// Counters so far.
+    fn stats(&self) -> Stats;
+    /// Gives a scan's point buffer back for reuse (optional; saves an allocation per scan).
+    fn recycle(&mut self, scan: Scan);
+}
+
+/// Packet counters: what was decoded, and what was skipped by reason.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+pub struct Stats {
+    /// Frames or datagrams seen.
+    pub frames: u64,
+    /// Data packets decoded.
+    pub data_packets: u64,
+    /// Position (GPS) packets seen and set aside.
+    pub position_packets: u64,
+    /// Points produced.
+    pub points: u64,
+    /// Scans produced.
+    pub scans: u64,
+    /// Skipped: shorter than their headers say, or than a data packet.
+    pub truncated: u64,
+    /// Skipped: not IP/UDP, another port, or a size that is no Velodyne packet.
+    pub foreign: u64,
+    /// Skipped: a block header not 0xEEFF/0xDDFF, or a rotation >= 36000.
+    pub bad_header: u64,
+    /// Skipped: VLS-128 or an unknown product id.
+    pub unsupported_model: u64,
+    /// Skipped: the model needs more lasers than the calibration has.
+    pub calibration_mismatch: u64,
+}
+
+impl Stats {
+    /// All skipped packets (position packets are not counted as skipped).
+    pub fn skipped(&self) -> u64 {
+        self.truncated
+            + self.foreign
+            + self.bad_header
+            + self.unsupported_model
+            + self.calibration_mismatch
+    }
+
+    fn count(&mut self, e: &PacketError) {
+        match e {
+            PacketError::Truncated { .. } => self.truncated += 1,
+            PacketError::Foreign { .. } => self.foreign += 1,
+            PacketError::BadHeader { .. } => self.bad_header += 1,
+            PacketError::UnsupportedModel { .. } => self.unsupported_model += 1,
+            PacketError::CalibrationMismatch { .. } => self.calibration_mismatch += 1,
+        }
+    }
+}
+
+/// Puts a packet's time past the hour into the hour of a host clock reading (both ns since the Unix epoch):
+/// the result is the instant nearest `host_ns` with that time past the hour. A time past the hour that is not
+/// one (>= 3600 s) gives `host_ns`.
+pub fn sensor_time_ns(host_ns: u64, toh_us: u32) -> u64 {
+    const HOUR: u64 = 3_600_000_000_000;
+    if u64::from(toh_us) >= 3_600_000_000 {
+        return host_ns;
+    }
+    let t = host_ns / HOUR * HOUR + u64::from(toh_us) * 1000;
+    if t > host_ns.saturating_add(HOUR / 2) {
+        t.saturating_sub(HOUR)
+    } else if t.saturating_add(HOUR / 2) < host_ns {
+        t + HOUR
+    } else {
+        t
+    }
+}
+
+/// Datagrams to scans: decoder, assembler and counters. Every source is one of these fed by a reader; ingest
+/// code that has its own socket loop can use it directly.
+#[derive(Debug)]
+pub struct ScanBuilder {
+    decoder: Decoder,
+    assembler: ScanAssembler,
+    stats: Stats,
+    /// The last packet error, for messages ("why are there no scans?").
+    pub last_error: Option<PacketError>,
+}
+
+impl ScanBuilder {
+    /// A builder for `calib`.
+    pub fn new(calib: &Calibration, config: DecoderConfig) -> Self {
+        ScanBuilder {
+            decoder: Decoder::new(calib, config),
+            assembler: ScanAssembler::new(),
+            stats: Stats::default(),
+            last_error: None,
+        }
+    }
+
+    /// Feeds one UDP payload received at `host_ns` (ns since the Unix epoch). Position packets are counted and
+    /// set aside; bad packets are counted by reason. Returns whether it was a decoded data packet.
+    pub fn feed(&mut self, payload: &[u8], host_ns: u64) -> bool {
+        self.stats.frames += 1;
+        if payload.len() == POSITION_PACKET_SIZE {
+            self.stats.position_packets += 1;
+            return false;
+        }
+        let info = match self.decoder.inspect(payload) {
+            Ok(i) => i,
+            Err(e) => {
+                self.stats.count(&e);
+                self.last_error = Some(e);
+                return false;
+            }
+        };
+        let packet_ns = sensor_time_ns(host_ns, info.toh_us);
+        self.assembler
+            .begin_packet(packet_ns, info.model, info.return_mode);
+        let assembler = &mut self.assembler;
+        let mut n = 0u64;
+        // inspect() passed, so decode() cannot fail.
+        let _ = self.decoder.decode(payload, |p| {
+            n += 1;
+            assembler.push(p)
+        });
+        self.stats.points += n;
+        self.stats.data_packets += 1;
+        true
+    }
+
+    /// Counts a frame that carried no datagram, or a datagram for another port.
+    pub fn count_skipped(&mut self, e: PacketError) {
+        self.stats.frames += 1;
+        self.stats.count(&e);
+        self.last_error = Some(e);
+    }
+
+    /// Ends the stream: the scan in progress becomes ready.
+    pub fn finish(&mut self) {
+        self.assembler.finish();
+    }
+
+    /// Takes the oldest completed scan.
+    pub fn pop(&mut self) -> Option<Scan> {
+        let s = self.assembler.pop();
+        if s.is_some() {
+            self.stats.scans += 1;
+        }
+        s
+    }
+
+    /// Gives a scan's buffer back.
+    pub fn recycle(&mut self, scan: Scan) {
+        self.assembler.recycle(scan);
+    }
+
+    /// Counters so far.
+    pub fn stats(&self) -> Stats {
+        self.stats
+    }
+
+    /// The decoder.
+    pub fn decoder(&self) -> &Decoder {
+        &self.decoder
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sensor_time_lands_in_the_nearest_hour() {
+        const H: u64 = 3_600_000_000_000;
+        let host = 100 * H + 10 * 60 * 1_000_000_000; // 10 min past
+        assert_eq!(
+            sensor_time_ns(host, 11 * 60 * 1_000_000),
+            100 * H + 11 * 60 * 1_000_000_000
+        );
+        // sensor just before its hour wrapped, host just after: previous hour
+        assert_eq!(
+            sensor_time_ns(100 * H + 1_000, 3_599_999_999),
+            99 * H + 3_599_999_999_000
+        );
+        // host just before the hour, sensor already wrapped: next hour
+        assert_eq!(sensor_time_ns(101 * H - 1_000, 5), 101 * H + 5_000);
+        assert_eq!(sensor_time_ns(host, 3_600_000_000), host);
+    }
+}

@@ -1,0 +1,218 @@
+//! Real captures: every one decodes; MRPT's VLP-16 capture gives its 4 scans; nebula's clouds are reproduced.
+
+mod common;
+use common::*;
+use velofcn_velodyne::{DecoderConfig, Interpolation, Model, ReturnMode, ScanBuilder};
+
+#[test]
+fn every_capture_decodes() {
+    // capture, calibration, model, mode, data packets, position packets
+    let cases = [
+        (
+            "mrpt_sample_velodyne_hdl32.pcap",
+            "rosdrivers_32db.yaml",
+            Model::Hdl32e,
+            ReturnMode::Strongest,
+            500,
+            0,
+        ),
+        (
+            "mrpt_sample_velodyne_vlp16_gps.pcap",
+            "rosdrivers_VLP16db.yaml",
+            Model::Vlp16,
+            ReturnMode::Strongest,
+            293,
+            57,
+        ),
+        (
+            "rlu_hdl32_example.pcap",
+            "rosdrivers_32db.yaml",
+            Model::Hdl32e,
+            ReturnMode::Strongest,
+            876,
+            100,
+        ),
+        (
+            "rlu_velodyne_example_vlp16.pcap",
+            "rosdrivers_VLP16db.yaml",
+            Model::Vlp16,
+            ReturnMode::Strongest,
+            84,
+            0,
+        ),
+        (
+            "nebula_vlp16.pcap",
+            "nebula_VLP16.yaml",
+            Model::Vlp16,
+            ReturnMode::Dual,
+            603,
+            0,
+        ),
+        (
+            "nebula_vlp32.pcap",
+            "nebula_VLP32.yaml",
+            Model::Vlp32c,
+            ReturnMode::Strongest,
+            379,
+            0,
+        ),
+        (
+            "nebula_vlp32.pcap",
+            "rosdrivers_VeloView-VLP-32C.yaml",
+            Model::Vlp32c,
+            ReturnMode::Strongest,
+            379,
+            0,
+        ),
+    ];
+    for (pcap, cal, model, mode, data, pos) in cases {
+        let (scans, stats) = decode_all(pcap, cal, DecoderConfig::default());
+        assert_eq!(
+            (stats.data_packets, stats.position_packets, stats.skipped()),
+            (data, pos, 0),
+            "{pcap}"
+        );
+        assert!(scans.len() >= 2, "{pcap}: {} scans", scans.len());
+        let points: usize = scans.iter().map(|s| s.points.len()).sum();
+        assert_eq!(points as u64, stats.points, "{pcap}");
+        assert!(stats.points > data * 50, "{pcap}: {} points", stats.points);
+        for s in &scans {
+            assert_eq!((s.model, s.return_mode), (model, mode), "{pcap}");
+            for p in &s.points {
+                assert!(p.x.is_finite() && p.y.is_finite() && p.z.is_finite());
+                let r = (p.x * p.x + p.y * p.y + p.z * p.z).sqrt();
+                // range along the beam equals the corrected distance (no offsets in these calibrations)
+                assert!(
+                    (r - p.distance).abs() < 1e-3,
+                    "{pcap}: {r} vs {}",
+                    p.distance
+                );
+                assert!(
+                    usize::from(p.ring) < model.lasers() && usize::from(p.laser) < model.lasers()
+                );
+            }
+            // times grow within a scan: a turn at 5-20 Hz lasts under 0.2 s
+            let last = s.points.last().map_or(0, |p| p.time_ns);
+            assert!(last < 200_000_000, "{pcap}: {last}");
+            // (dual mode lists a block pair's last returns, then its strongest ones, at the same times)
+            if mode != ReturnMode::Dual {
+                assert!(
+                    s.points.windows(2).all(|w| w[0].time_ns <= w[1].time_ns),
+                    "{pcap}: times not ordered"
+                );
+            }
+        }
+        for w in scans.windows(2) {
+            assert!(w[0].stamp_ns < w[1].stamp_ns, "{pcap}");
+        }
+        // a full scan covers the whole turn
+        for s in scans.iter().filter(|s| s.full) {
+            let (lo, hi) = s.points.iter().fold((u16::MAX, 0), |(lo, hi), p| {
+                (lo.min(p.azimuth), hi.max(p.azimuth))
+            });
+            assert!(lo < 100 && hi > 35900, "{pcap}: full scan spans {lo}..{hi}");
+        }
+    }
+}
+
+#[test]
+fn mrpt_vlp16_gives_its_four_scans() {
+    let (scans, stats) = decode_all(
+        "mrpt_sample_velodyne_vlp16_gps.pcap",
+        "rosdrivers_VLP16db.yaml",
+        DecoderConfig::default(),
+    );
+    // MRPT counts a scan each time the azimuth wraps: 4. The capture starts at 118.9 deg, so the first of them
+    // starts mid-turn; the other three are whole turns; the points after the last wrap make a fifth, open scan.
+    let closed: Vec<_> = scans.iter().filter(|s| s.closed).collect();
+    assert_eq!(closed.len(), 4);
+    assert_eq!(scans.iter().filter(|s| s.full).count(), 3);
+    assert_eq!(scans.len(), 5);
+    assert!(!scans[4].closed);
+    assert!(stats.position_packets >= 1);
+    for s in &scans[1..4] {
+        // 10 Hz VLP-16: about 75 packets and 28,000 returns a turn
+        assert!((70..=80).contains(&s.packets), "{}", s.packets);
+    }
+}
+
+fn nebula_config() -> DecoderConfig {
+    DecoderConfig {
+        interpolation: Interpolation::Nebula,
+        ..DecoderConfig::default()
+    }
+}
+
+/// The VLP-16 dual-return cloud: nebula's scan is our fourth (from the third wrap to the end of the capture),
+/// with nebula's 359-deg upper azimuth limit. Points are paired one to one by nebula's own fields: first by
+/// (ring, range in mm, azimuth in 0.01 deg), the rest by (ring, range in mm) at the nearest azimuth. The first
+/// kind (98.9%) agree within microns; the rest are dual-return points to which nebula gives a block azimuth
+/// without interpolation, up to 0.39 deg from ours (the 1 cm band is kept for 99.6% of all points).
+#[test]
+fn nebula_vlp16_cloud() {
+    let exp = read_pcd_vlp16("expected/nebula_vlp16_1673400472138016708.pcd");
+    let (scans, _) = decode_all("nebula_vlp16.pcap", "nebula_VLP16.yaml", nebula_config());
+    let ours: Vec<_> = scans[3]
+        .points
+        .iter()
+        .filter(|p| p.azimuth <= 35900)
+        .copied()
+        .collect();
+    assert_eq!(ours.len(), exp.len());
+    let report = pair_vlp16(&exp, &ours);
+    println!("{report:?}");
+    assert_eq!(report.unpaired, 0);
+    assert!(report.exact * 1000 >= exp.len() * 985, "{report:?}");
+    assert!(report.max_err_exact <= 1e-4, "{report:?}");
+    assert!(report.over_1cm * 100 <= exp.len(), "{report:?}");
+    assert!(report.max_err <= 0.05, "{report:?}");
+}
+
+/// The VLP-32C cloud: the capture is from a sensor set to a 270..90 deg field of view, and nebula's scan runs
+/// from the first packet to the one with the 90 -> 270 deg gap (packets 0..=75). Points are matched to the
+/// nearest decoded point; every one must lie within 1 cm.
+#[test]
+fn nebula_vlp32_cloud() {
+    let exp = read_pcd_xyz("expected/nebula_vlp32_1713492677464078412.pcd");
+    let c = calib("nebula_VLP32.yaml");
+    let packets = payloads("nebula_vlp32.pcap");
+    let gap = packets
+        .iter()
+        .position(|(p, _)| {
+            let az = |b: usize| u16::from_le_bytes([p[b * 100 + 2], p[b * 100 + 3]]);
+            (1..12).any(|b| az(b) > az(b - 1) + 9000)
+        })
+        .unwrap();
+    assert_eq!(gap, 75);
+    let mut b = ScanBuilder::new(&c, nebula_config());
+    for (p, t) in &packets[..=gap] {
+        assert!(b.feed(p, *t));
+    }
+    b.finish();
+    let mut got = Vec::new();
+    while let Some(s) = b.pop() {
+        got.extend(s.points.iter().map(|p| [p.x, p.y, p.z]));
+    }
+    let (d, shared) = match_nearest(&exp, &got, 0.05);
+    let max = d.iter().copied().fold(0.0f32, f32::max);
+    let within = d.iter().filter(|&&x| x <= 0.01).count();
+    println!(
+        "vlp32: {} expected, {} decoded, {within} within 1 cm, max {max} m, {shared} share a nearest point",
+        exp.len(),
+        got.len()
+    );
+    assert_eq!(within, exp.len());
+    assert!(shared * 100 < exp.len(), "{shared}");
+    // the default (manual) timing moves lasers by up to 0.1 deg: far points leave the 1 cm band
+    let mut b = ScanBuilder::new(&c, DecoderConfig::default());
+    for (p, t) in &packets[..=gap] {
+        b.feed(p, *t);
+    }
+    b.finish();
+    let mut manual = Vec::new();
+    while let Some(s) = b.pop() {
+        manual.extend(s.points.iter().map(|p| [p.x, p.y, p.z]));
+    }
+    let (d, _) = match_nearest(&exp, &manual, 0.05);
+    assert!(d.iter().filter(|&&x| x <= 0.01).count() < exp.len());
+}
