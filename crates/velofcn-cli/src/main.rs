@@ -8,10 +8,12 @@ mod simulate;
 
 use clap::{Parser, Subcommand};
 
+mod decode;
 mod demo;
 mod eval;
 mod launch;
 mod profile;
+mod train;
 
 #[derive(Parser)]
 #[command(
@@ -26,6 +28,8 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Decode Velodyne packets (pcap:FILE or udp://ADDR:PORT) into one KITTI .bin per scan.
+    Decode(decode::Args),
     /// Run the three-process pipeline on simulated scans, print detections, end with the latency table.
     Demo(demo::Args),
     /// Start ingest, infer and detect as processes; forward Ctrl-C; restart what dies.
@@ -38,6 +42,8 @@ enum Command {
     Inspect(inspect::InspectArgs),
     // About and long help come from `simulate::Args`.
     Simulate(simulate::Args),
+    /// Train the network on simulated scans or a KITTI training/ tree (config/train.toml).
+    Train(train::Args),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -47,11 +53,13 @@ fn main() -> anyhow::Result<()> {
         .init();
     let cli = Cli::parse();
     match cli.command {
+        Command::Decode(a) => decode::run(a),
         Command::Demo(a) => demo::run(a),
         Command::Launch(a) => launch::run(a),
         Command::Profile(a) => profile::run(a),
         Command::Eval(args) => eval::run(args),
         Command::Inspect(a) => inspect::run(a),
         Command::Simulate(a) => simulate::run(a),
+        Command::Train(a) => train::run(a),
     }
 }

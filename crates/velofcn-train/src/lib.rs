@@ -10,16 +10,20 @@
 //! - [`trainer`]: the step-by-step training state with a deterministic frame order and augmentation per seed.
 //! - [`checkpoint`]: safetensors weights + JSON of config and metrics + optimizer state; resumable.
 //! - [`kitti`]: frames from a KITTI `training/` tree with an id list.
+//! - [`sim`]: frames from the simulator, on demand or pregenerated.
+//! - [`config`]: the `config/train.toml` file.
 //! - [`source`]: the [`FrameSource`] trait and in-memory frames.
 #![warn(missing_docs)]
 
 pub mod augment;
 pub mod checkpoint;
+pub mod config;
 pub mod error;
 pub mod kitti;
 pub mod loss;
 pub mod optim;
 pub mod sample;
+pub mod sim;
 pub mod source;
 #[cfg(test)]
 mod testutil;
@@ -27,10 +31,12 @@ pub mod trainer;
 
 pub use augment::{AugmentConfig, RigidTransform};
 pub use checkpoint::CheckpointMeta;
+pub use config::{KittiData, RunConfig, TrainFile};
 pub use error::{Result, TrainError};
 pub use kitti::{KittiSource, truth_from_labels};
 pub use loss::{Loss, LossConfig, LossParts, cell_weights};
 pub use optim::{OptimConfig, OptimKind, Optimizer};
 pub use sample::{GroundTruth, Sample, TrainFrame};
+pub use sim::{SimDataConfig, SimSource, truth_from_sim};
 pub use source::{FrameSource, MemorySource, crop_to_front};
 pub use trainer::{DatasetStats, StepReport, TrainConfig, Trainer, ValReport, dataset_stats};

@@ -542,6 +542,45 @@ mod tests {
         );
     }
 
+    /// The 50-step run on simulated frames (tiny network and map, so it stays fast).
+    #[test]
+    fn fifty_steps_on_simulated_frames_lower_the_loss() {
+        use crate::sim::{SimDataConfig, SimSource};
+        let mut cfg = TrainConfig {
+            steps: 50,
+            ..tiny_config()
+        };
+        cfg.optim.lr = 5e-3;
+        cfg.optim.warmup_steps = 5;
+        let sim = SimSource::new(SimDataConfig {
+            count: 12,
+            ..SimDataConfig::default()
+        })
+        .unwrap();
+        let mut train = sim.pregenerate(|_, _| {}).unwrap();
+        let val = SimDataConfig {
+            first: 1 << 32,
+            count: 4,
+            ..SimDataConfig::default()
+        };
+        let mut val = SimSource::new(val).unwrap().pregenerate(|_, _| {}).unwrap();
+        let proj = Projector::new(cfg.projector).unwrap();
+        let stats = dataset_stats(&mut train, &proj, 0).unwrap();
+        let mut t = Trainer::new(cfg, &stats, Par::Seq).unwrap();
+        let mut ctx = t.validation_context().unwrap();
+        let before = t.validate(&mut val, &mut ctx, 0).unwrap();
+        let reps: Vec<StepReport> = (0..50).map(|_| t.step(&mut train).unwrap()).collect();
+        let after = t.validate(&mut val, &mut ctx, 0).unwrap();
+        let head: f64 = reps[..5].iter().map(|r| r.loss.total()).sum();
+        let tail: f64 = reps[45..].iter().map(|r| r.loss.total()).sum();
+        eprintln!("sim: train {head:.1} -> {tail:.1}; val {before:?} -> {after:?}");
+        assert!(tail < 0.9 * head, "train loss {head} -> {tail}");
+        assert!(
+            after.loss.total() < 0.9 * before.loss.total(),
+            "{before:?} -> {after:?}"
+        );
+    }
+
     #[test]
     fn same_seed_same_run_and_resume_is_exact() {
         let cfg = TrainConfig {
