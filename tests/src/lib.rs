@@ -154,6 +154,22 @@ pub const SIGINT: i32 = 2;
 /// SIGKILL
 pub const SIGKILL: i32 = 9;
 
+/// Pipelines of one test binary run one at a time: on a 2-core machine several debug-build
+/// pipelines at once would measure the scheduler, not the pipeline.
+pub fn serial() -> std::sync::MutexGuard<'static, ()> {
+    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    LOCK.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// Every frame between two headers of the last topic is either published by detect or
+/// counted as dropped by it: `published + dropped_in` grows exactly as the sequence does.
+pub fn unaccounted(first: &FrameHeader, last: &FrameHeader) -> i64 {
+    let d = velofcn_msgs::Stage::Detect.index();
+    let (a, b) = (first.stats[d], last.stats[d]);
+    (last.seq - first.seq) as i64
+        - ((b.published - a.published) + (b.dropped_in - a.dropped_in)) as i64
+}
+
 /// Starts detect, infer and ingest (in that order) under `prefix` with extra ingest args.
 pub fn start_pipeline(prefix: &str, ingest_args: &[&str]) -> Result<(Proc, Proc, Proc)> {
     let base = ["--config", "config/pipeline.toml", "--prefix", prefix];

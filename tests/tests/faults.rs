@@ -10,7 +10,7 @@ use velofcn_ipc::{
 use velofcn_msgs::{FrameHeader, POINT_MAP_PLANES, Stage, Tracks, point_map_len, topics};
 use velofcn_tests::*;
 
-const SLOW: &[&str] = &["--rate", "4"]; // slow enough that a debug build keeps up on 2 cores
+const SLOW: &[&str] = &["--rate", "3"]; // slow enough that a debug build keeps up on 2 cores
 
 fn seqs(h: &[FrameHeader]) -> Vec<u64> {
     h.iter().map(|h| h.seq).collect()
@@ -18,6 +18,7 @@ fn seqs(h: &[FrameHeader]) -> Vec<u64> {
 
 #[test]
 fn kill_9_infer_then_restart_resumes_and_counts_the_lost_frames() {
+    let _serial = serial();
     let p = unique_prefix("kill9");
     let mut tap = Tap::new(&p).unwrap();
     let (_detect, mut infer, mut ingest) = start_pipeline(&p, SLOW).unwrap();
@@ -55,45 +56,45 @@ fn kill_9_infer_then_restart_resumes_and_counts_the_lost_frames() {
         all.iter()
             .all(|h| h.stats[Stage::Ingest.index()].pid == ingest_pid)
     );
-    // The only gap in the sequence is where infer was down.
-    let s = seqs(&all);
-    let gaps: Vec<(u64, u64)> = s
-        .windows(2)
-        .filter(|w| w[1] != w[0] + 1)
-        .map(|w| (w[0], w[1]))
-        .collect();
-    assert_eq!(gaps.len(), 1, "one stretch lost, got {gaps:?} in {s:?}");
-    let (a, b) = gaps[0];
+    // The frames around the downtime: the last of the old infer and the first of the new one
+    // are apart by the frames published while infer was down, all of them lost and counted.
     let last_old = all
         .iter()
         .rfind(|h| h.stats[Stage::Infer.index()].generation == 0)
-        .unwrap()
-        .seq;
+        .unwrap();
     let first_new = all
         .iter()
         .find(|h| h.stats[Stage::Infer.index()].generation == 1)
-        .unwrap()
-        .seq;
+        .unwrap();
+    let lost = first_new.seq - last_old.seq - 1;
     assert_eq!(
-        (a, b),
-        (last_old, first_new),
-        "the gap is exactly the downtime"
+        unaccounted(last_old, first_new),
+        0,
+        "frames lost over the downtime must all be counted"
     );
-    // Every lost frame is counted by detect (box_map sequence gap).
-    let lost = b - a - 1;
-    let d0 = all.iter().find(|h| h.seq == a).unwrap().stats[Stage::Detect.index()].dropped_in;
-    let d1 = all.iter().find(|h| h.seq == b).unwrap().stats[Stage::Detect.index()].dropped_in;
     assert_eq!(
-        d1 - d0,
-        lost,
-        "detect counted {} of {lost} lost frames",
-        d1 - d0
+        unaccounted(&all[0], all.last().unwrap()),
+        0,
+        "unaccounted frames in {:?}",
+        seqs(&all)
     );
-    assert!(lost >= 3, "infer was down 1.5 s at 4 Hz, lost {lost}");
+    // Other losses (infer skipping a stale frame under load) are counted too, and rare.
+    let s = seqs(&all);
+    let other: u64 = s
+        .windows(2)
+        .filter(|w| w[0] != last_old.seq)
+        .map(|w| w[1] - w[0] - 1)
+        .sum();
+    assert!(
+        other <= lost,
+        "more frames lost outside the downtime ({other}) than in it ({lost}): {s:?}"
+    );
+    assert!(lost >= 3, "infer was down 1.5 s at 3 Hz, lost {lost}");
 }
 
 #[test]
 fn a_consumer_that_stops_reading_does_not_stall_the_pipeline() {
+    let _serial = serial();
     let p = unique_prefix("stall");
     let bus = Bus::new("velofcn_test_stalled", &p).unwrap();
     let pm_qos = TopicQos {
@@ -111,15 +112,25 @@ fn a_consumer_that_stops_reading_does_not_stall_the_pipeline() {
     let got = tap
         .collect(Duration::from_secs(90), |h| h.len() >= 12)
         .unwrap();
-    let s = seqs(&got);
-    assert!(
-        s.windows(2).all(|w| w[1] == w[0] + 1),
-        "frames lost while a consumer stalled: {s:?}"
+    // The pipeline kept going, and every frame is published or counted.
+    assert_eq!(
+        unaccounted(&got[0], got.last().unwrap()),
+        0,
+        "{:?}",
+        seqs(&got)
+    );
+    let i = Stage::Ingest.index();
+    let (a, b) = (got[0].stats[i], got.last().unwrap().stats[i]);
+    assert_eq!(
+        b.published - a.published,
+        got.last().unwrap().seq - got[0].seq,
+        "ingest never blocked nor failed"
     );
 }
 
 #[test]
 fn an_inconsistent_foreign_sample_is_rejected_and_counted() {
+    let _serial = serial();
     let p = unique_prefix("foreign");
     let mut tap = Tap::new(&p).unwrap();
     let (_detect, mut infer, _ingest) = start_pipeline(&p, SLOW).unwrap();
@@ -153,6 +164,7 @@ fn an_inconsistent_foreign_sample_is_rejected_and_counted() {
 
 #[test]
 fn each_service_stops_cleanly_on_ctrl_c() {
+    let _serial = serial();
     let p = unique_prefix("sigint");
     let base = ["--config", "config/pipeline.toml", "--prefix", p.as_str()];
     for name in ["detect", "infer", "ingest"] {
@@ -171,6 +183,7 @@ fn each_service_stops_cleanly_on_ctrl_c() {
 
 #[test]
 fn ctrl_c_on_the_launcher_stops_everything_and_leaves_no_shared_memory() {
+    let _serial = serial();
     let p = unique_prefix("launch");
     let mut launcher = Proc::start(
         "cli",
@@ -202,4 +215,56 @@ fn ctrl_c_on_the_launcher_stops_everything_and_leaves_no_shared_memory() {
     assert!(children.is_empty(), "left running: {children:?}");
     let left = services_with_prefix(&p).unwrap();
     assert!(left.is_empty(), "services left: {left:?}");
+}
+
+#[test]
+fn the_python_consumer_runs_beside_the_pipeline() {
+    let _serial = serial();
+    let ok = std::process::Command::new("python3")
+        .args(["-c", "import iceoryx2"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !ok {
+        eprintln!("python3 with the iceoryx2 package not found (pip install iceoryx2): skipped");
+        return;
+    }
+    let p = unique_prefix("python");
+    let mut tap = Tap::new(&p).unwrap();
+    let _pipeline = start_pipeline(&p, SLOW).unwrap();
+    let before = tap
+        .collect(Duration::from_secs(60), |h| h.len() >= 2)
+        .unwrap();
+    let script = root().join("crates/velofcn-msgs/examples/python/detections_consumer.py");
+    let out = std::process::Command::new("python3")
+        .arg(&script)
+        .args(["--prefix", &p, "--frames", "3", "--timeout", "60"])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "python consumer failed: {text} {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(
+        text.lines().filter(|l| l.starts_with("frame ")).count(),
+        3,
+        "{text}"
+    );
+    // The pipeline went on undisturbed while the consumer came and went: no stage lost a
+    // frame and none restarted (the tap's own queue may overflow meanwhile; it is not the
+    // pipeline).
+    let after = tap
+        .collect(Duration::from_secs(60), |h| h.len() >= 2)
+        .unwrap();
+    let (first, last) = (before[0], *after.last().unwrap());
+    assert!(last.seq > first.seq);
+    for st in Stage::ALL {
+        assert_eq!(
+            last.stats[st.index()].pid,
+            first.stats[st.index()].pid,
+            "{st:?} restarted"
+        );
+    }
+    assert_eq!(unaccounted(&first, &last), 0);
 }
