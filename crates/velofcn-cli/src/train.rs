@@ -2,9 +2,12 @@
 //!
 //! Reads `config/train.toml` (or `--config`), lets flags override it, then steps the trainer with a progress bar
 //! (loss parts, frames/s), validates every `val_every` steps, checkpoints every `checkpoint_minutes` and at the
-//! end, and stops early at `--max-minutes`. `--resume` continues the checkpoint at `--out` exactly.
+//! end, and stops early at `--max-minutes` or on Ctrl-C / SIGTERM (after the step in progress, with a final
+//! checkpoint). `--resume` continues the checkpoint at `--out` exactly.
 
 use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
@@ -286,6 +289,12 @@ pub fn run(a: Args) -> Result<()> {
     let mut last_ckpt = Instant::now();
     let mut window: Vec<(Instant, StepReport)> = Vec::new();
     let mut stop_reason = "all steps done";
+    let interrupted = Arc::new(AtomicBool::new(false));
+    {
+        let flag = interrupted.clone();
+        ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst))
+            .context("installing the Ctrl-C handler")?;
+    }
     let save =
         |trainer: &Trainer, meta: &mut CheckpointMeta, last: Option<StepReport>| -> Result<()> {
             meta.step = trainer.step_count();
@@ -296,6 +305,10 @@ pub fn run(a: Args) -> Result<()> {
         };
     let mut last = None;
     while trainer.step_count() < total {
+        if interrupted.load(Ordering::SeqCst) {
+            stop_reason = "interrupted";
+            break;
+        }
         if file.run.max_minutes > 0.0
             && start.elapsed().as_secs_f64() >= file.run.max_minutes * 60.0
         {

@@ -74,3 +74,56 @@ impl FrameSource for KittiSource {
         )
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::augment::RigidTransform;
+    use crate::sample::Sample;
+    use velofcn_geom::{Projector, ProjectorConfig};
+
+    fn fixtures() -> std::path::PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../velofcn-kitti/tests/fixtures/training")
+    }
+
+    /// Real KITTI frames give Car positives and Van/Truck ignored boxes, and an id list restricts the set.
+    #[test]
+    fn kitti_frames_become_training_samples() {
+        let mut src = KittiSource::open(&fixtures(), None).unwrap();
+        assert!(!src.is_empty());
+        let proj = Projector::new(ProjectorConfig::default()).unwrap();
+        let mut sample = Sample::new(proj.rows(), proj.cols());
+        let mut frame = TrainFrame::default();
+        let mut vehicle = 0;
+        for i in 0..src.len() {
+            src.frame(i, &mut frame).unwrap();
+            let id = src.dataset().ids()[i].clone();
+            let f = src.dataset().frame(&id).unwrap();
+            let cars = f
+                .labels
+                .iter()
+                .filter(|l| l.kind == ObjectType::Car)
+                .count();
+            let vans = f
+                .labels
+                .iter()
+                .filter(|l| matches!(l.kind, ObjectType::Van | ObjectType::Truck))
+                .count();
+            assert_eq!(
+                (frame.truth.cars.len(), frame.truth.ignored.len()),
+                (cars, vans)
+            );
+            vehicle += sample
+                .fill(&proj, &frame, &RigidTransform::identity())
+                .unwrap()
+                .vehicle;
+        }
+        assert!(vehicle > 0);
+        let list =
+            std::env::temp_dir().join(format!("velofcn-train-ids-{}.txt", std::process::id()));
+        std::fs::write(&list, format!("{}\n", src.dataset().ids()[0])).unwrap();
+        let one = KittiSource::open(&fixtures(), Some(&list)).unwrap();
+        assert_eq!(one.len(), 1);
+        std::fs::remove_file(&list).ok();
+    }
+}
