@@ -9,7 +9,6 @@ mod simulate;
 use clap::{Parser, Subcommand};
 
 mod decode;
-mod decode;
 mod demo;
 mod eval;
 mod launch;
@@ -29,8 +28,6 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Decode Velodyne packets (pcap:FILE or udp://ADDR:PORT) into one KITTI .bin per scan.
-    Decode(decode::Args),
     /// Decode Velodyne packets (pcap:FILE or udp://ADDR:PORT) into one KITTI .bin per scan.
     Decode(decode::Args),
     /// Run the three-process pipeline on simulated scans, print detections, end with the latency table.
@@ -56,7 +53,6 @@ fn main() -> anyhow::Result<()> {
         .init();
     let cli = Cli::parse();
     match cli.command {
-        Command::Decode(a) => decode::run(a),
         Command::Decode(a) => decode::run(a),
         Command::Demo(a) => demo::run(a),
         Command::Launch(a) => launch::run(a),
