@@ -1,5 +1,7 @@
-//! ingest: reads scans (simulator stream or KITTI tree), projects them (eq. 1) straight into
-//! loaned `velofcn/point_map` samples, paced at `source.rate_hz`.
+//! ingest: reads scans (simulator stream, KITTI tree, Velodyne pcap capture or live UDP
+//! sensor), projects them (eq. 1) straight into loaned `velofcn/point_map` samples. Simulator
+//! and KITTI scans are paced at `source.rate_hz`; Velodyne scans come at the capture's or the
+//! sensor's pace, one full turn per frame.
 
 use std::time::{Duration, Instant};
 
@@ -10,8 +12,9 @@ use velofcn_msgs::{
     FrameHeader, POINT_MAP_PLANES, Stage, StageStamp, StageStats, point_map_len, topics,
 };
 use velofcn_trace::{monotonic_ns, process_cpu_ns};
+use velofcn_velodyne::{Calibration, Pace, PcapSource, ScanSource, UdpSource};
 
-use crate::config::{PipelineConfig, SourceKind};
+use crate::config::{PcapPace, PipelineConfig, SourceKind};
 use crate::runtime::{StageEnv, setup, stopping};
 
 enum Source {
@@ -25,6 +28,62 @@ enum Source {
         repeat: bool,
         points: Vec<[f32; 4]>,
     },
+    Pcap {
+        source: Box<PcapSource>,
+        path: std::path::PathBuf,
+        calib: Box<Calibration>,
+        pace: Pace,
+        repeat: bool,
+        points: Vec<[f32; 4]>,
+    },
+    Udp {
+        source: Box<UdpSource>,
+        points: Vec<[f32; 4]>,
+    },
+}
+
+/// What [`Source::next`] gave.
+enum Next<'a> {
+    /// A scan to publish.
+    Scan(&'a [[f32; 4]]),
+    /// Nothing yet (a live source's read timeout passed): publish nothing, loop again.
+    Idle,
+    /// The end of a non-repeating source.
+    End,
+}
+
+/// How long a UDP source waits for a datagram before ingest checks its stop flag again.
+const UDP_TIMEOUT: Duration = Duration::from_millis(100);
+
+/// The next full turn of `source` as `[x, y, z, intensity / 255]` in `points` (reused: no
+/// allocation once it has grown to a scan's size). Scans that are not a whole turn (a stream's
+/// first and last) are recycled unpublished. `false`: the source gave no full scan (end of a
+/// capture, or a live source's timeout).
+fn velodyne_scan(source: &mut dyn ScanSource, points: &mut Vec<[f32; 4]>) -> Result<bool> {
+    while let Some(scan) = source.next_scan()? {
+        if !scan.full {
+            source.recycle(scan);
+            continue;
+        }
+        points.clear();
+        points.extend(
+            scan.points
+                .iter()
+                .map(|p| [p.x, p.y, p.z, p.intensity * (1.0 / 255.0)]),
+        );
+        source.recycle(scan);
+        return Ok(true);
+    }
+    Ok(false)
+}
+
+fn velodyne_calib(c: &PipelineConfig) -> Result<Calibration> {
+    let path = c
+        .source
+        .calib
+        .as_ref()
+        .context("a Velodyne source needs source.calib (or --calib FILE)")?;
+    Ok(Calibration::load(path)?)
 }
 
 impl Source {
@@ -53,15 +112,51 @@ impl Source {
                     points: Vec::new(),
                 }
             }
+            SourceKind::Pcap => {
+                let path = c
+                    .source
+                    .pcap
+                    .clone()
+                    .context("source.kind = pcap needs source.pcap (or --source pcap:FILE)")?;
+                let calib = velodyne_calib(c)?;
+                let pace = match c.source.pace {
+                    PcapPace::Recorded => Pace::Recorded,
+                    PcapPace::Max => Pace::Max,
+                };
+                Source::Pcap {
+                    source: Box::new(PcapSource::open(&path, &calib, pace)?),
+                    path,
+                    calib: Box::new(calib),
+                    pace,
+                    repeat: c.source.repeat,
+                    points: Vec::new(),
+                }
+            }
+            SourceKind::Udp => {
+                let calib = velodyne_calib(c)?;
+                let mut source = UdpSource::bind(c.source.udp.as_str(), &calib)?;
+                source.set_timeout(Some(UDP_TIMEOUT))?;
+                tracing::info!(addr = %source.local_addr(), "listening for Velodyne packets");
+                Source::Udp {
+                    source: Box::new(source),
+                    points: Vec::new(),
+                }
+            }
         })
     }
 
-    /// The next scan, or `None` at the end of a non-repeating tree.
-    fn next(&mut self, k: u64) -> Result<Option<&[[f32; 4]]>> {
+    /// Whether frames are paced at `source.rate_hz` (not for Velodyne sources, which have
+    /// their own pace).
+    fn paced(&self) -> bool {
+        matches!(self, Source::Sim { .. } | Source::Kitti { .. })
+    }
+
+    /// The next scan to publish.
+    fn next(&mut self, k: u64) -> Result<Next<'_>> {
         match self {
             Source::Sim { seq, frame } => {
                 seq.frame_into(k, frame);
-                Ok(Some(&frame.points))
+                Ok(Next::Scan(&frame.points))
             }
             Source::Kitti {
                 dataset,
@@ -71,15 +166,43 @@ impl Source {
             } => {
                 if *next >= dataset.len() {
                     if !*repeat {
-                        return Ok(None);
+                        return Ok(Next::End);
                     }
                     *next = 0;
                 }
                 let id = dataset.ids()[*next].clone();
                 *next += 1;
                 *points = velofcn_kitti::read_velodyne(dataset.velodyne_path(&id))?;
-                Ok(Some(points))
+                Ok(Next::Scan(points))
             }
+            Source::Pcap {
+                source,
+                path,
+                calib,
+                pace,
+                repeat,
+                points,
+            } => {
+                if velodyne_scan(source.as_mut(), points)? {
+                    return Ok(Next::Scan(points));
+                }
+                tracing::info!(path = %path.display(), stats = ?source.stats(), "end of capture");
+                if !*repeat {
+                    return Ok(Next::End);
+                }
+                **source = PcapSource::open(&*path, calib, *pace)?;
+                // A capture with no full turn ends here rather than looping without a frame.
+                Ok(if velodyne_scan(source.as_mut(), points)? {
+                    Next::Scan(points)
+                } else {
+                    Next::End
+                })
+            }
+            Source::Udp { source, points } => Ok(if velodyne_scan(source.as_mut(), points)? {
+                Next::Scan(points)
+            } else {
+                Next::Idle
+            }),
         }
     }
 }
@@ -103,7 +226,8 @@ pub fn run(env: &StageEnv) -> Result<()> {
         &c.ipc.point_map,
     )?;
     let mut source = Source::open(c)?;
-    let period = (c.source.rate_hz > 0.0).then(|| Duration::from_secs_f64(1.0 / c.source.rate_hz));
+    let period = (source.paced() && c.source.rate_hz > 0.0)
+        .then(|| Duration::from_secs_f64(1.0 / c.source.rate_hz));
     let pid = std::process::id();
     let mut next_tick = Instant::now();
     let mut last_cleanup = Instant::now();
@@ -117,8 +241,17 @@ pub fn run(env: &StageEnv) -> Result<()> {
     );
     while !stopping(&env.stop) && (c.source.frames == 0 || seq < c.source.frames) {
         let span = tracing::info_span!("ingest", seq).entered();
-        let Some(points) = source.next(seq)? else {
-            break;
+        let points = match source.next(seq)? {
+            Next::Scan(points) => points,
+            Next::Idle => {
+                drop(span);
+                if last_cleanup.elapsed() > Duration::from_secs(1) {
+                    bus.cleanup_dead_nodes();
+                    last_cleanup = Instant::now();
+                }
+                continue;
+            }
+            Next::End => break,
         };
         let sensor_ns = monotonic_ns();
         match publisher.loan() {

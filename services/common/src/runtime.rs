@@ -27,6 +27,12 @@ pub struct ServiceArgs {
     /// Override `source.kind` with a KITTI tree (ingest).
     #[arg(long)]
     pub kitti: Option<PathBuf>,
+    /// Override `source` with a Velodyne source (ingest): `pcap:FILE` or `udp://ADDR:PORT`.
+    #[arg(long)]
+    pub source: Option<String>,
+    /// Override `source.calib`: the Velodyne calibration (ingest; YAML or db.xml).
+    #[arg(long)]
+    pub calib: Option<PathBuf>,
     /// Override `model.path` (infer).
     #[arg(long)]
     pub model: Option<PathBuf>,
@@ -57,6 +63,12 @@ impl ServiceArgs {
         if let Some(k) = &self.kitti {
             c.source.kind = crate::config::SourceKind::Kitti;
             c.source.kitti_dir = Some(k.clone());
+        }
+        if let Some(s) = &self.source {
+            c.source.apply_spec(s).map_err(anyhow::Error::msg)?;
+        }
+        if let Some(k) = &self.calib {
+            c.source.calib = Some(k.clone());
         }
         if let Some(m) = &self.model {
             c.model.path = m.clone();
