@@ -223,3 +223,20 @@ impl Tap {
         bail!("timeout after {} frames", out.len())
     }
 }
+
+/// Checks a service binary's command line: `--help` explains `--config`, and a missing config file is an error
+/// that names the file. Each service package calls this from its own integration test, which also makes
+/// `cargo test --workspace` build the binary that the cross-process tests start.
+pub fn check_service_cli(exe: &str) {
+    let out = Command::new(exe).arg("--help").output();
+    let out = out.unwrap_or_else(|e| panic!("{exe}: {e}"));
+    assert!(out.status.success());
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("--config"), "{text}");
+    let missing = "/nonexistent/velofcn.toml";
+    let out = Command::new(exe).args(["--config", missing]).output();
+    let out = out.unwrap_or_else(|e| panic!("{exe}: {e}"));
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains(missing), "{err}");
+}
