@@ -3,24 +3,7 @@
 use crate::{EvalError, Kind, Object};
 use std::path::Path;
 
-const FIELDS: [&str; 16] = [
-    "type",
-    "truncated",
-    "occluded",
-    "alpha",
-    "bbox_left",
-    "bbox_top",
-    "bbox_right",
-    "bbox_bottom",
-    "height",
-    "width",
-    "length",
-    "x",
-    "y",
-    "z",
-    "rotation_y",
-    "score",
-];
+use velofcn_kitti::LABEL_FIELDS as FIELDS;
 
 /// Parses one KITTI label line (15 columns) or result line (16 columns, the last is the score).
 ///

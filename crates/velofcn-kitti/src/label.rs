@@ -105,8 +105,9 @@ pub struct Label {
     pub score: Option<f64>,
 }
 
-/// Column names, for error messages.
-const FIELDS: [&str; 16] = [
+/// The column names of a label or result line, in file order (the 16th is a result's score); error messages
+/// name fields by these.
+pub const LABEL_FIELDS: [&str; 16] = [
     "type",
     "truncated",
     "occluded",
@@ -174,13 +175,18 @@ impl Label {
 
 fn float(tok: &str, path: &Path, line: usize, col: usize) -> Result<f64> {
     let v: f64 = tok.parse().map_err(|_| {
-        KittiError::parse(path, line, FIELDS[col], format!("`{tok}` is not a number"))
+        KittiError::parse(
+            path,
+            line,
+            LABEL_FIELDS[col],
+            format!("`{tok}` is not a number"),
+        )
     })?;
     if !v.is_finite() {
         return Err(KittiError::parse(
             path,
             line,
-            FIELDS[col],
+            LABEL_FIELDS[col],
             format!("`{tok}` is not finite"),
         ));
     }
@@ -192,7 +198,7 @@ fn float(tok: &str, path: &Path, line: usize, col: usize) -> Result<f64> {
 pub fn parse_label_line(text: &str, path: &Path, line: usize) -> Result<Label> {
     let toks: Vec<&str> = text.split_whitespace().collect();
     if toks.len() != 15 && toks.len() != 16 {
-        let field = FIELDS.get(toks.len()).copied().unwrap_or("line");
+        let field = LABEL_FIELDS.get(toks.len()).copied().unwrap_or("line");
         return Err(KittiError::parse(
             path,
             line,
@@ -200,9 +206,9 @@ pub fn parse_label_line(text: &str, path: &Path, line: usize) -> Result<Label> {
             format!("expected 15 or 16 columns, found {}", toks.len()),
         ));
     }
-    let kind: ObjectType = toks[0]
-        .parse()
-        .map_err(|e: UnknownObjectType| KittiError::parse(path, line, FIELDS[0], e.to_string()))?;
+    let kind: ObjectType = toks[0].parse().map_err(|e: UnknownObjectType| {
+        KittiError::parse(path, line, LABEL_FIELDS[0], e.to_string())
+    })?;
     let mut v = [0.0f64; 16];
     for (col, tok) in toks.iter().enumerate().skip(1) {
         v[col] = float(tok, path, line, col)?;
@@ -216,7 +222,7 @@ pub fn parse_label_line(text: &str, path: &Path, line: usize) -> Result<Label> {
         return Err(KittiError::parse(
             path,
             line,
-            FIELDS[2],
+            LABEL_FIELDS[2],
             format!("`{}` is not one of -1, 0, 1, 2, 3", toks[2]),
         ));
     };

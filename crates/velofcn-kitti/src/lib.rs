@@ -40,7 +40,8 @@ pub use dataset::{Dataset, Frame};
 pub use error::{KittiError, Result};
 pub use frames::NEAR_PLANE_M;
 pub use label::{
-    Label, ObjectType, UnknownObjectType, parse_label_line, parse_labels, read_labels, write_labels,
+    LABEL_FIELDS, Label, ObjectType, UnknownObjectType, parse_label_line, parse_labels,
+    read_labels, write_labels,
 };
 pub use velodyne::{POINT_BYTES, parse_velodyne, read_velodyne, velodyne_bytes, write_velodyne};
 
