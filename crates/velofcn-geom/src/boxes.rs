@@ -122,6 +122,28 @@ impl Box3 {
     pub fn volume(&self) -> f64 {
         self.length * self.width * self.height
     }
+
+    /// The same box (same corner set) with its heading chosen of the two, `yaw` and `yaw + pi`, so that the
+    /// heading relative to the azimuth of the box's centre lies in `[-pi/4, 3pi/4)`.
+    ///
+    /// Not in the paper. A lidar sees a car's front and rear alike, so a box and its half-turn are one target seen
+    /// from the sensor, but they list the corners of eq. (4) in swapped order (corner 0 with 2, 1 with 3). With both
+    /// headings in the training data, the L2 box loss pulls the prediction to their mean, and that shrinks every
+    /// box toward its centre. Encoding the canonical box instead makes the target a function of what the sensor
+    /// sees (the heading relative to the viewing ray, which the FCN perceives; Fig. 3b). The cut is put on one
+    /// diagonal view, away from cars seen end-on (relative heading 0) and broadside (pi/2), the common cases.
+    /// BEV and 3D IoU do not change; the heading of a detection is then known only up to a half-turn.
+    pub fn canonical_for_view(&self) -> Self {
+        use std::f64::consts::{FRAC_PI_4, PI};
+        let view = self.center.y.atan2(self.center.x);
+        let rel = wrap_angle(self.yaw - view);
+        let yaw = if (-FRAC_PI_4..3.0 * FRAC_PI_4).contains(&rel) {
+            self.yaw
+        } else {
+            wrap_angle(self.yaw + PI)
+        };
+        Self { yaw, ..*self }
+    }
 }
 
 /// Wraps an angle to (-pi, pi].
@@ -216,6 +238,23 @@ mod tests {
                 ((a - w) / std::f64::consts::TAU - ((a - w) / std::f64::consts::TAU).round()).abs()
                     < 1e-12
             );
+        }
+    }
+
+    proptest! {
+        #[test]
+        fn canonical_for_view_keeps_the_corner_set(b in arb_box()) {
+            let c = b.canonical_for_view();
+            let rel = wrap_angle(c.yaw - c.center.y.atan2(c.center.x));
+            prop_assert!((-std::f64::consts::FRAC_PI_4 - 1e-9..3.0 * std::f64::consts::FRAC_PI_4).contains(&rel));
+            // Same corners as a set: each corner of one is a corner of the other.
+            for a in c.corners() {
+                prop_assert!(b.corners().iter().any(|k| (k - a).norm() < 1e-9));
+            }
+            // Idempotent, and a half-turned box gives the same canonical box.
+            prop_assert!((c.canonical_for_view().yaw - c.yaw).abs() < 1e-12);
+            let turned = Box3 { yaw: wrap_angle(b.yaw + std::f64::consts::PI), ..b };
+            prop_assert!(wrap_angle(turned.canonical_for_view().yaw - c.yaw).abs() < 1e-9);
         }
     }
 }

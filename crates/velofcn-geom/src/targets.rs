@@ -35,7 +35,8 @@ pub struct TargetStats {
 ///
 /// - `labels[k]` gets the [`CellLabel`] of cell `k` (`rows x cols`).
 /// - `boxes` is `24 x rows x cols` (plane-major, like the network's box map): for a vehicle cell, the encoding of
-///   its box relative to the cell's point (eqs. 3-4); 0 elsewhere.
+///   its box relative to the cell's point (eqs. 3-4), with the box's heading taken as
+///   [`Box3::canonical_for_view`] gives it (front and rear are one target); 0 elsewhere.
 /// - `owner[k]` gets the index into `positives` of the box a vehicle cell belongs to, or `u32::MAX`.
 ///
 /// A point inside several positive boxes belongs to the first. Ignored boxes win over positives, as the paper
@@ -75,7 +76,10 @@ pub fn fill_targets(
             labels[k] = CellLabel::Vehicle;
             owner[k] = i as u32;
             st.vehicle += 1;
-            for (j, v) in encode_box(&p, &positives[i]).iter().enumerate() {
+            for (j, v) in encode_box(&p, &positives[i].canonical_for_view())
+                .iter()
+                .enumerate()
+            {
                 boxes[j * n + k] = *v as f32;
             }
         } else {
