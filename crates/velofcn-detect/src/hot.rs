@@ -65,9 +65,11 @@ pub(crate) fn extents_at_least(v: &[f64; 24], min_extent: f64) -> bool {
     // set the rounding. Four running maxima keep the dependency chains short.
     // (A plain compare-and-select: the coordinates are finite, so `f64::max`'s NaN handling is not needed.)
     let mut big = [0.0f64; 4];
-    for (k, x) in v.iter().enumerate() {
-        let a = x.abs();
-        big[k % 4] = if a > big[k % 4] { a } else { big[k % 4] };
+    for chunk in v.chunks_exact(4) {
+        for (b, x) in big.iter_mut().zip(chunk) {
+            let a = x.abs();
+            *b = if a > *b { a } else { *b };
+        }
     }
     let pick = |a: f64, b: f64| if a > b { a } else { b };
     let scale = 64.0 * pick(pick(big[0], big[1]), pick(big[2], big[3]));
