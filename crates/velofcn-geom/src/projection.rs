@@ -4,6 +4,9 @@ use crate::GeomError;
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
+mod cone;
+use cone::Cone;
+
 /// Number of planes in a point map.
 pub const PLANES: usize = 6;
 
@@ -94,6 +97,8 @@ pub struct Projector {
     inv_dp: f64,
     theta_max: f64,
     phi_max: f64,
+    /// The accepted azimuths as a cone, where they span under 180 degrees: see [`Cone`].
+    cone: Option<Cone>,
 }
 
 fn invalid(field: &'static str, reason: impl Into<String>) -> GeomError {
@@ -156,12 +161,15 @@ impl Projector {
         if c.rows.saturating_mul(c.cols) > 1 << 24 {
             return Err(invalid("rows", "rows x cols exceeds 16M cells"));
         }
+        let theta_max = amax.to_radians();
+        let theta_lo = theta_max - c.cols as f64 * c.delta_theta_deg.to_radians();
         Ok(Self {
             config,
             inv_dt: 1.0 / c.delta_theta_deg.to_radians(),
             inv_dp: 1.0 / c.delta_phi_deg.to_radians(),
-            theta_max: amax.to_radians(),
+            theta_max,
             phi_max: emax.to_radians(),
+            cone: Cone::new(theta_lo, theta_max),
         })
     }
 
@@ -193,6 +201,9 @@ impl Projector {
         let range = (x * x + y * y + z * z).sqrt();
         if range == 0.0 {
             return Err(Outside::Origin);
+        }
+        if self.cone.is_some_and(|c| c.surely_outside(x, y)) {
+            return Err(Outside::Azimuth);
         }
         let theta = y.atan2(x);
         let phi = (z / range).asin();

@@ -164,3 +164,36 @@ proptest! {
         }
     }
 }
+
+proptest! {
+    /// The atan2-free azimuth pre-check never changes an answer: the projector with it agrees with the same
+    /// projector without it, for points anywhere and points within a hair of the first and last accepted azimuth.
+    #[test]
+    fn cone_precheck_agrees_with_eq1(
+        fov in prop_oneof![Just([-45.0, 45.0]), Just([-30.0, 60.0]), Just([10.0, 100.0]), Just([-100.0, -20.0]),
+                           Just([-89.0, 90.0]), Just([-180.0, 180.0])],
+        range in 0.5..120.0f64, z in -5.0..3.0f64, edge in 0usize..3,
+        offset in prop_oneof![-1e-6..1e-6f64, -1e-8..1e-8f64, -1e-12..1e-12f64],
+        any_theta in -3.2..3.2f64,
+    ) {
+        let cols = 512;
+        let c = ProjectorConfig {
+            delta_theta_deg: (fov[1] - fov[0]) / cols as f64,
+            azimuth_fov_deg: fov,
+            cols,
+            ..ProjectorConfig::default()
+        };
+        let with = Projector::new(c).unwrap();
+        prop_assert_eq!(with.cone.is_some(), fov[1] - fov[0] < 180.0);
+        let mut without = with.clone();
+        without.cone = None;
+        let (lo, hi) = (with.theta_max - cols as f64 * c.delta_theta_deg.to_radians(), with.theta_max);
+        let theta = match edge {
+            0 => lo + offset,
+            1 => hi + offset,
+            _ => any_theta,
+        };
+        let (x, y) = (range * theta.cos(), range * theta.sin());
+        prop_assert_eq!(with.cell(x, y, z), without.cell(x, y, z));
+    }
+}
