@@ -184,14 +184,15 @@ fn say(pb: &ProgressBar, quiet: bool, line: String) {
 
 fn val_line(step: u64, v: &ValReport) -> String {
     format!(
-        "val step {step}: {} frames, loss {:.1} (obj {:.1}, box {:.1}), vehicle cells precision {:.3} recall {:.3}, box error {:.2} m",
+        "val step {step}: {} frames, loss {:.1} (obj {:.1}, box {:.1}), vehicle cells precision {:.3} recall {:.3}, box error {:.2} m, BEV AP_R40@0.7 {:.1}",
         v.frames,
         v.loss.total(),
         v.loss.obj,
         v.loss.boxes,
         v.precision(),
         v.recall(),
-        v.box_error_m
+        v.box_error_m,
+        v.bev_ap40
     )
 }
 

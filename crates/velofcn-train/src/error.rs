@@ -22,6 +22,9 @@ pub enum TrainError {
     /// Reading the KITTI dataset failed.
     #[error(transparent)]
     Kitti(#[from] velofcn_kitti::KittiError),
+    /// The detector of the validation AP.
+    #[error(transparent)]
+    Detect(#[from] velofcn_detect::DetectError),
     /// A buffer given to the loss has the wrong length.
     #[error("loss buffer `{what}` has {got} values, expected {expected}")]
     Shape {

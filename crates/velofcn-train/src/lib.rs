@@ -28,6 +28,7 @@ pub mod source;
 #[cfg(test)]
 mod testutil;
 pub mod trainer;
+pub mod val_ap;
 
 pub use augment::{AugmentConfig, RigidTransform};
 pub use checkpoint::CheckpointMeta;
@@ -40,3 +41,4 @@ pub use sample::{GroundTruth, Sample, TrainFrame};
 pub use sim::{SimDataConfig, SimSource, truth_from_sim};
 pub use source::{FrameSource, MemorySource, crop_to_front};
 pub use trainer::{DatasetStats, StepReport, TrainConfig, Trainer, ValReport, dataset_stats};
+pub use val_ap::ApAccumulator;

@@ -14,6 +14,8 @@ use crate::loss::{Loss, LossConfig, LossParts};
 use crate::optim::{OptimConfig, Optimizer};
 use crate::sample::{Sample, TrainFrame};
 use crate::source::FrameSource;
+use crate::val_ap::ApAccumulator;
+use velofcn_detect::{DetectConfig, Detector};
 
 /// Everything that defines a run (with the data source's own config, kept by the caller).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -103,6 +105,10 @@ pub struct ValReport {
     pub false_neg: usize,
     /// Mean L2 norm of the 24-d box error over vehicle cells, metres.
     pub box_error_m: f64,
+    /// Car BEV AP_R40 at IoU 0.7 in percent, after the pipeline's NMS (see [`crate::val_ap`]); 0 in checkpoints
+    /// written before it existed.
+    #[serde(default)]
+    pub bev_ap40: f64,
 }
 
 impl ValReport {
@@ -350,7 +356,8 @@ impl Trainer {
         )?)
     }
 
-    /// Loss and cell-level precision/recall of the vehicle class on every frame of `source`, unaugmented.
+    /// Loss, cell-level precision/recall of the vehicle class and the BEV AP of [`crate::val_ap`] on every frame of
+    /// `source`, unaugmented.
     /// `ctx` must be a batch-1 context for the run's model and map size.
     pub fn validate(
         &self,
@@ -365,6 +372,12 @@ impl Trainer {
         let mut frame = TrainFrame::default();
         let (mut gl, mut gb) = (vec![0.0; 2 * n], vec![0.0; 24 * n]);
         let (mut err_sum, mut err_count) = (0.0, 0usize);
+        // The pipeline's NMS (config/pipeline.toml): the paper's, plus the centre suppression.
+        let mut detector = Detector::new(DetectConfig {
+            centre_reach: 3.0,
+            ..DetectConfig::default()
+        })?;
+        let mut ap = ApAccumulator::default();
         let count = if limit == 0 {
             source.len()
         } else {
@@ -398,8 +411,11 @@ impl Trainer {
                     err_count += 1;
                 }
             }
+            let dets = detector.detect(&sample.map, h, w, out.objectness, out.boxes)?;
+            ap.add_frame(dets, &frame.truth.cars, &frame.truth.ignored, 0.7);
             rep.frames += 1;
         }
+        rep.bev_ap40 = ap.ap40();
         rep.loss = rep.loss.scaled(1.0 / count.max(1) as f64);
         rep.box_error_m = err_sum / err_count.max(1) as f64;
         Ok(rep)
