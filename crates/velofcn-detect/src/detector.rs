@@ -340,15 +340,10 @@ fn order_by_score(counts: &[u32], min_score: u32, hist: &mut Vec<u32>, order: &m
     }
 }
 
-/// The centre of the box whose flat corners (x, y, z per corner) are `v`: the mean of the 8 corners.
+/// The centre of the box whose flat corners (x, y, z per corner) are `v`: [`crate::index::centre`].
 fn box_centre(v: &[f64; CODE]) -> Vector3<f64> {
-    let mut c = [0.0; 3];
-    for k in 0..8 {
-        for (a, ca) in c.iter_mut().enumerate() {
-            *ca += v[3 * k + a];
-        }
-    }
-    Vector3::new(c[0] / 8.0, c[1] / 8.0, c[2] / 8.0)
+    let [x, y, z] = crate::index::centre(v);
+    Vector3::new(x, y, z)
 }
 
 #[cfg(test)]
