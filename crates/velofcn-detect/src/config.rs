@@ -1,6 +1,7 @@
 //! Settings of the detection stage (the `[detect]` table of the pipeline TOML).
 
 use crate::error::{Result, invalid};
+use crate::fit::PointFitConfig;
 use serde::{Deserialize, Serialize};
 
 /// How a picked box is made from its candidates.
@@ -50,6 +51,9 @@ pub struct DetectConfig {
     /// car's diagonal, 3 m, is enough). A network whose boxes are too small to contain their car's points
     /// otherwise leaves one near-identical box per uncovered point.
     pub centre_reach: f64,
+    /// Not in the paper; off by default. Refits each detection's heading, size and sensor-facing faces to the
+    /// scan's points (the `[detect.fit]` table; see [`PointFitConfig`]).
+    pub fit: PointFitConfig,
 }
 
 impl Default for DetectConfig {
@@ -63,6 +67,7 @@ impl Default for DetectConfig {
             min_extent: 0.5,
             refine: Refine::None,
             centre_reach: 0.0,
+            fit: PointFitConfig::default(),
         }
     }
 }
@@ -106,7 +111,7 @@ impl DetectConfig {
                 format!("must be >= 0 m, got {}", self.min_extent),
             ));
         }
-        Ok(())
+        self.fit.validate()
     }
 }
 

@@ -1,9 +1,11 @@
 //! The detector: candidates from the network's maps, then the paper's NMS.
 
 use crate::error::{DetectError, Result};
+use crate::fit::PointFitter;
 use crate::grid::PointGrid;
 use crate::hot::{InsideTest, extents_at_least};
 use crate::index::{CODE, NeighbourIndex};
+use crate::order::order_by_score;
 use crate::{Candidate, DetectConfig, DetectStats, Detection, DetectionClass, Refine};
 use nalgebra::Vector3;
 use velofcn_geom::{Box3, PLANES, Plane, decode_corners, wrap_angle};
@@ -22,6 +24,7 @@ pub struct Detector {
     index: NeighbourIndex,
     grid: PointGrid,
     detections: Vec<Detection>,
+    fitter: PointFitter,
     stats: DetectStats,
 }
 
@@ -55,6 +58,7 @@ impl Detector {
             index: NeighbourIndex::new(),
             grid: PointGrid::default(),
             detections: Vec::new(),
+            fitter: PointFitter::default(),
             stats: DetectStats::default(),
         })
     }
@@ -78,6 +82,8 @@ impl Detector {
     /// high score to low; a pick becomes a [`Detection`] with the box fitted to its corners and removes the
     /// candidates of all points inside that box (within `inside_margin`); candidates scoring below `min_score`
     /// are outliers. Ties in score go to the lower cell index, so the output is deterministic. With
+    /// `fit.enabled` (not in the paper) each detection is then refitted to the map's valid points (see
+    /// [`crate::PointFitConfig`]); the NMS's removals are the network boxes'. With
     /// [`Refine::MeanOfNeighbours`] (not in the paper) a pick's box is fitted to the mean corner vector of its
     /// neighbours within `delta` instead of its own, and that box removes the points.
     ///
@@ -107,8 +113,17 @@ impl Detector {
             cells: n,
             ..Default::default()
         };
-        self.collect_candidates(point_map, n, objectness, boxes);
+        self.collect_candidates(point_map, n, cols, objectness, boxes);
         self.nms();
+        if self.config.fit.enabled {
+            self.fitter.index();
+            for d in &mut self.detections {
+                if let Some(b) = self.fitter.fit(&self.config.fit, &d.bbox) {
+                    d.bbox = b;
+                    self.stats.fitted += 1;
+                }
+            }
+        }
         Ok(&self.detections)
     }
 
@@ -131,9 +146,17 @@ impl Detector {
         &self.detections
     }
 
-    fn collect_candidates(&mut self, pm: &[f32], n: usize, obj: &[f32], boxes: &[f32]) {
+    fn collect_candidates(
+        &mut self,
+        pm: &[f32],
+        n: usize,
+        cols: usize,
+        obj: &[f32],
+        boxes: &[f32],
+    ) {
         self.candidates.clear();
         self.vecs.clear();
+        self.fitter.clear();
         let plane = |p: Plane| &pm[p as usize * n..(p as usize + 1) * n];
         let (xs, ys, zs, mask) = (
             plane(Plane::X),
@@ -143,6 +166,7 @@ impl Detector {
         );
         let (bg, fg) = obj.split_at(n);
         let thr = self.config.objectness_threshold;
+        let fit = self.config.fit.enabled;
         for k in 0..n {
             if mask[k] == 0.0 {
                 continue;
@@ -159,6 +183,11 @@ impl Detector {
                 self.stats.non_finite += 1;
                 continue;
             }
+            let point = Vector3::new(x as f64, y as f64, z as f64);
+            if fit {
+                let col = k % cols;
+                self.fitter.push(point, col == 0 || col + 1 == cols);
+            }
             if !(fg[k] > bg[k] && fg[k] > thr) {
                 continue;
             }
@@ -173,7 +202,6 @@ impl Detector {
                 self.stats.non_finite += 1;
                 continue;
             }
-            let point = Vector3::new(x as f64, y as f64, z as f64);
             let corners = decode_corners(&point, &code);
             let mut flat = [0.0f64; CODE];
             for (i, c) in corners.iter().enumerate() {
@@ -310,36 +338,6 @@ impl Detector {
     }
 }
 
-/// Fills `order` with the candidates scoring at least `min_score`, by score from high to low and by index among
-/// equal scores: a counting sort (scores are at most the number of candidates), linear in their number.
-fn order_by_score(counts: &[u32], min_score: u32, hist: &mut Vec<u32>, order: &mut Vec<u32>) {
-    order.clear();
-    let top = counts.iter().copied().max().unwrap_or(0);
-    if top < min_score {
-        return;
-    }
-    // Bucket k holds score `top - k`; `hist[k]` becomes the bucket's start.
-    let buckets = (top - min_score) as usize + 1;
-    hist.clear();
-    hist.resize(buckets + 1, 0);
-    for &c in counts {
-        if c >= min_score {
-            hist[(top - c) as usize + 1] += 1;
-        }
-    }
-    for k in 0..buckets {
-        hist[k + 1] += hist[k];
-    }
-    order.resize(hist[buckets] as usize, 0);
-    for (i, &c) in counts.iter().enumerate() {
-        if c >= min_score {
-            let k = (top - c) as usize;
-            order[hist[k] as usize] = i as u32;
-            hist[k] += 1;
-        }
-    }
-}
-
 /// The centre of the box whose flat corners (x, y, z per corner) are `v`: [`crate::index::centre`].
 fn box_centre(v: &[f64; CODE]) -> Vector3<f64> {
     let [x, y, z] = crate::index::centre(v);
@@ -349,7 +347,6 @@ fn box_centre(v: &[f64; CODE]) -> Vector3<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use proptest::prelude::*;
 
     /// Ten candidates on a car's surface, every one predicting the same too-small box (centre 10 m ahead, 2 x 1 m)
     /// that contains none of their points: the paper's removal keeps one box per candidate; `centre_reach`
@@ -381,17 +378,5 @@ mod tests {
         };
         assert_eq!(run(0.0), 10);
         assert_eq!(run(3.0), 1);
-    }
-
-    proptest! {
-        #[test]
-        fn counting_order_matches_a_comparison_sort(counts in proptest::collection::vec(0u32..40, 0..300),
-                                                    min_score in 0u32..12) {
-            let (mut hist, mut order) = (Vec::new(), Vec::new());
-            order_by_score(&counts, min_score, &mut hist, &mut order);
-            let mut want: Vec<u32> = (0..counts.len() as u32).filter(|&i| counts[i as usize] >= min_score).collect();
-            want.sort_by(|&a, &b| counts[b as usize].cmp(&counts[a as usize]).then(a.cmp(&b)));
-            prop_assert_eq!(order, want);
-        }
     }
 }

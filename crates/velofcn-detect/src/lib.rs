@@ -10,7 +10,9 @@
 //!    candidates of all points inside its box; candidates scoring below 5 are outliers. A pick's box is fitted
 //!    to its corners by [`velofcn_geom::Box3::from_corners`] (mean centre, heading voted by the 8 edges, mean edge
 //!    lengths).
-//! 3. **Tracking.** [`Tracker`] follows AB3DMOT: a constant-velocity Kalman filter on
+//! 3. **Point fit** (not in the paper; `[detect.fit]`, off by default). Each detection's heading, size and
+//!    sensor-facing faces are refitted to the scan's points inside it ([`PointFitConfig`]).
+//! 4. **Tracking.** [`Tracker`] follows AB3DMOT: a constant-velocity Kalman filter on
 //!    `(x, y, z, yaw, l, w, h)` with velocities, Hungarian assignment (pathfinding's `kuhn_munkres`) on BEV IoU
 //!    or centre distance with a gate, birth after `min_hits`, death after `max_age`, stable ids.
 //!
@@ -30,16 +32,19 @@
 mod config;
 mod detector;
 mod error;
+mod fit;
 mod grid;
 mod hot;
 pub mod index;
 mod kitti;
+mod order;
 mod tracker;
 mod types;
 
 pub use config::{DetectConfig, Refine};
 pub use detector::Detector;
 pub use error::{DetectError, Result};
+pub use fit::PointFitConfig;
 pub use kitti::{detection_to_kitti_label, detections_to_kitti_labels};
 pub use tracker::{Association, Track, Tracker, TrackerConfig, TrackerStats};
 pub use types::{Candidate, DetectStats, Detection, DetectionClass};

@@ -80,4 +80,6 @@ pub struct DetectStats {
     pub outliers: usize,
     /// Detections output.
     pub detections: usize,
+    /// Detections whose box the point fit changed (`fit.enabled` and enough points).
+    pub fitted: usize,
 }

@@ -26,8 +26,21 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
+/// Both with the paper's NMS alone and with the point fit.
 #[test]
 fn detect_allocates_nothing_after_warm_up() {
+    for fit in [false, true] {
+        check(velofcn_detect::DetectConfig {
+            fit: velofcn_detect::PointFitConfig {
+                enabled: fit,
+                ..Default::default()
+            },
+            ..Default::default()
+        });
+    }
+}
+
+fn check(config: velofcn_detect::DetectConfig) {
     use maps::*;
     let proj = default_projector();
     let frames: Vec<PerfectMaps> = (0..3)
@@ -39,7 +52,7 @@ fn detect_allocates_nothing_after_warm_up() {
             perfect_maps(&proj, &pts, &cars, &[])
         })
         .collect();
-    let mut det = velofcn_detect::Detector::new(Default::default()).unwrap();
+    let mut det = velofcn_detect::Detector::new(config).unwrap();
     for m in &frames {
         det.detect(&m.map.data, m.map.rows, m.map.cols, &m.objectness, &m.boxes)
             .unwrap();
@@ -58,7 +71,8 @@ fn detect_allocates_nothing_after_warm_up() {
     assert_eq!(
         after - before,
         0,
-        "detect allocated {} times",
-        after - before
+        "detect allocated {} times (point fit {})",
+        after - before,
+        config.fit.enabled
     );
 }

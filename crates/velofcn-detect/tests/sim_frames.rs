@@ -8,7 +8,7 @@ mod maps;
 mod mot;
 
 use maps::*;
-use velofcn_detect::{DetectConfig, Detector, Tracker, TrackerConfig};
+use velofcn_detect::{DetectConfig, Detector, PointFitConfig, Tracker, TrackerConfig};
 use velofcn_geom::Box3;
 use velofcn_kitti::ObjectType;
 use velofcn_sim::{SimConfig, SimFrame, Simulator};
@@ -30,10 +30,31 @@ fn split(f: &SimFrame) -> (Vec<Box3>, Vec<u64>, Vec<Box3>) {
 
 #[test]
 fn perfect_network_recovers_every_simulated_car_once() {
+    perfect_network_on_simulated_frames(DetectConfig::default(), 0.9);
+}
+
+/// The point fit (not in the paper) keeps the perfect network's boxes on the simulated cars: a far car seen
+/// end-on by a few points may turn a few degrees, so the bound on the worst IoU is looser; the mean stays high.
+#[test]
+fn point_fit_keeps_the_perfect_network_on_the_cars() {
+    perfect_network_on_simulated_frames(
+        DetectConfig {
+            fit: PointFitConfig {
+                enabled: true,
+                ..Default::default()
+            },
+            ..Default::default()
+        },
+        0.7,
+    );
+}
+
+/// Every car with >= 5 points found once, at BEV IoU >= `min_iou`, and at a mean IoU >= 0.95.
+fn perfect_network_on_simulated_frames(config: DetectConfig, min_iou: f64) {
     let proj = default_projector();
     let mut sim = Simulator::new(SimConfig::default(), 2024).unwrap();
-    let mut det = Detector::new(DetectConfig::default()).unwrap();
-    let (mut recovered, mut worst) = (0, 1.0f64);
+    let mut det = Detector::new(config).unwrap();
+    let (mut recovered, mut worst, mut sum) = (0, 1.0f64, 0.0);
     for i in 0..4 {
         let f = sim.frame(i);
         let (cars, _, ignored) = split(&f);
@@ -51,14 +72,22 @@ fn perfect_network_recovers_every_simulated_car_once() {
             if np >= 5 {
                 let (_, iou) =
                     mm.unwrap_or_else(|| panic!("frame {i}: car {c} with {np} points missed"));
-                assert!(iou >= 0.9, "frame {i}: car {c} IoU {iou}");
+                assert!(iou >= min_iou, "frame {i}: car {c} IoU {iou}");
                 worst = worst.min(iou);
+                sum += iou;
                 recovered += 1;
             }
         }
     }
     println!(
-        "sim perfect network: {recovered} cars with >= 5 points recovered, worst BEV IoU {worst:.4}"
+        "sim perfect network, point fit {}: {recovered} cars with >= 5 points recovered, worst BEV IoU {worst:.4}, mean {:.4}",
+        config.fit.enabled,
+        sum / recovered as f64
+    );
+    assert!(
+        sum / recovered as f64 >= 0.95,
+        "mean IoU {}",
+        sum / recovered as f64
     );
     assert!(recovered >= 8, "too few cars in view: {recovered}");
 }

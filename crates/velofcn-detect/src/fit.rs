@@ -1,0 +1,308 @@
+//! **Not in the paper.** Refits each detection's box to the scan's points: an L-shape fit of the heading, then
+//! the sensor-facing faces moved onto the points.
+//!
+//! The network's box is a regression from one cell's view; its heading is typically a few degrees off and its
+//! faces a few decimetres off the car's surface, which at BEV IoU 0.7 decides a hit. The points the lidar saw on
+//! the car pin both down. For each detection:
+//!
+//! 1. **Points.** The valid points of the point map inside the box grown by `margin` in length and width, above
+//!    its bottom plus `clearance` (the ground) and below its top plus `clearance`. Fewer than `min_points`: the
+//!    box is kept.
+//! 2. **Heading.** Over headings `yaw + k * yaw_step` within `yaw_range` of the network's, the one minimising the
+//!    closeness cost `sum_i min(d_a(i), d_b(i))`, where `d_a(i)` is point i's distance to the nearer of the two
+//!    extreme lines of the points along the heading and `d_b(i)` likewise across it: the points of a car seen
+//!    from one side form an L on two faces, and the cost is least when the box's axes lie along them. Ties go to
+//!    the heading nearest the network's. A range below 45 degrees keeps the network's choice of which axis is the
+//!    length.
+//! 3. **Size and faces.** The points' extents along and across the heading (trimmed by `trim` at each end) bound
+//!    the length and width from below. Along each axis, when the sensor lies beyond one face, that face is what
+//!    the lidar saw: the box moves so it lies on the points' extreme on that side, unless points of the map's
+//!    edge columns lie within `face_band` of it (a car cut by the field of view ends in no face). When the sensor lies between
+//!    the faces (a car seen broadside has both ends in view) and the points span at least `full_span` of the
+//!    box along that axis, the box is centred on them; otherwise that axis is not moved. Each move is at most
+//!    `max_shift`.
+//!
+//! This repeats `passes` times, each gathering the points with the last pass's box: a first box a few degrees
+//! and decimetres off can cut off a car's end. The height, the vertical centre and the NMS's removals are
+//! unchanged.
+
+use crate::error::{Result, invalid};
+use crate::grid::PointGrid;
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+use velofcn_geom::{Box3, wrap_angle};
+
+/// Settings of the point fit (the `[detect.fit]` table); disabled by default, the paper's box.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PointFitConfig {
+    /// Whether detections are refitted to the points.
+    pub enabled: bool,
+    /// Metres by which the box grows in length and width to gather its points.
+    pub margin: f64,
+    /// Points lower than the box's bottom plus this (metres) are ground and ignored; the gather also reaches this
+    /// far above the top.
+    pub clearance: f64,
+    /// Fewer points than this leave the box as the network made it.
+    pub min_points: usize,
+    /// Half-width of the heading search around the network's heading, degrees (at most 90).
+    pub yaw_range_deg: f64,
+    /// Step of the heading search, degrees.
+    pub yaw_step_deg: f64,
+    /// Fraction of the points ignored at each end of an extent (robustness to strays), in [0, 0.25].
+    pub trim: f64,
+    /// Largest move of the centre along either axis, metres.
+    pub max_shift: f64,
+    /// With the sensor between a box's two faces on an axis, the fraction of the box's size the points must
+    /// span on that axis for the box to be centred on them, in [0.5, 1].
+    pub full_span: f64,
+    /// Rounds of gathering and fitting, in [1, 5].
+    pub passes: u32,
+    /// An extreme of the points with a point of the map's first or last column within this many metres is the
+    /// field of view, not a face, and is not moved onto.
+    pub face_band: f64,
+}
+
+impl Default for PointFitConfig {
+    fn default() -> Self {
+        Self {
+            enabled: false,
+            margin: 0.5,
+            clearance: 0.3,
+            min_points: 10,
+            yaw_range_deg: 45.0,
+            yaw_step_deg: 1.0,
+            trim: 0.02,
+            max_shift: 0.8,
+            full_span: 0.8,
+            passes: 2,
+            face_band: 0.3,
+        }
+    }
+}
+
+impl PointFitConfig {
+    /// Checks every field's range.
+    pub fn validate(&self) -> Result<()> {
+        let finite_in = |field: &'static str, v: f64, lo: f64, hi: f64| {
+            if v.is_finite() && (lo..=hi).contains(&v) {
+                Ok(())
+            } else {
+                Err(invalid(field, format!("must be in [{lo}, {hi}], got {v}")))
+            }
+        };
+        finite_in("fit.margin", self.margin, 0.0, 10.0)?;
+        finite_in("fit.clearance", self.clearance, 0.0, 3.0)?;
+        finite_in("fit.yaw_range_deg", self.yaw_range_deg, 0.0, 90.0)?;
+        finite_in("fit.yaw_step_deg", self.yaw_step_deg, 0.05, 45.0)?;
+        finite_in("fit.trim", self.trim, 0.0, 0.25)?;
+        finite_in("fit.max_shift", self.max_shift, 0.0, 10.0)?;
+        finite_in("fit.full_span", self.full_span, 0.5, 1.0)?;
+        finite_in("fit.face_band", self.face_band, 0.0, 2.0)?;
+        if !(1..=5).contains(&self.passes) {
+            return Err(invalid("fit.passes", "must be in [1, 5]"));
+        }
+        if self.min_points < 3 {
+            return Err(invalid("fit.min_points", "must be >= 3"));
+        }
+        Ok(())
+    }
+}
+
+/// The scan's points and the fit's scratch buffers, reused between frames.
+#[derive(Debug, Default, Clone)]
+pub(crate) struct PointFitter {
+    points: Vec<Vector3<f64>>,
+    /// Whether each point lies in the map's first or last column.
+    at_edge: Vec<bool>,
+    grid: PointGrid,
+    /// The gathered points relative to the box centre (BEV), and their coordinates along and across a heading.
+    local: Vec<[f64; 2]>,
+    edge: Vec<bool>,
+    along: Vec<f64>,
+    across: Vec<f64>,
+}
+
+impl PointFitter {
+    /// Forgets the last frame's points.
+    pub(crate) fn clear(&mut self) {
+        self.points.clear();
+        self.at_edge.clear();
+    }
+
+    /// Adds one valid point of the scan (sensor frame); `at_edge`: it lies in the map's first or last column.
+    pub(crate) fn push(&mut self, p: Vector3<f64>, at_edge: bool) {
+        self.points.push(p);
+        self.at_edge.push(at_edge);
+    }
+
+    /// Indexes the points pushed since [`PointFitter::clear`]; call once before [`PointFitter::fit`].
+    pub(crate) fn index(&mut self) {
+        self.grid.build(self.points.iter().map(|p| (p.x, p.y)));
+    }
+
+    /// The box refitted to the indexed points, or `None` when the first pass gathered fewer than `min_points`.
+    pub(crate) fn fit(&mut self, cfg: &PointFitConfig, b: &Box3) -> Option<Box3> {
+        let mut fitted = self.fit_once(cfg, b)?;
+        for _ in 1..cfg.passes {
+            match self.fit_once(cfg, &fitted) {
+                Some(f) => fitted = f,
+                None => break,
+            }
+        }
+        Some(fitted)
+    }
+
+    /// One pass: gather, heading search, size and faces.
+    fn fit_once(&mut self, cfg: &PointFitConfig, b: &Box3) -> Option<Box3> {
+        let Self {
+            points,
+            at_edge,
+            grid,
+            local,
+            edge,
+            along,
+            across,
+        } = self;
+        let (s, c) = b.yaw.sin_cos();
+        let (hl, hw) = (b.length / 2.0 + cfg.margin, b.width / 2.0 + cfg.margin);
+        let reach = hl.hypot(hw);
+        let (z0, z1) = (
+            b.center.z - b.height / 2.0 + cfg.clearance,
+            b.center.z + b.height / 2.0 + cfg.clearance,
+        );
+        local.clear();
+        edge.clear();
+        grid.for_each_near(
+            b.center.x - reach,
+            b.center.x + reach,
+            b.center.y - reach,
+            b.center.y + reach,
+            |i| {
+                let p = &points[i];
+                let (dx, dy) = (p.x - b.center.x, p.y - b.center.y);
+                if (c * dx + s * dy).abs() <= hl
+                    && (-s * dx + c * dy).abs() <= hw
+                    && p.z > z0
+                    && p.z < z1
+                {
+                    local.push([dx, dy]);
+                    edge.push(at_edge[i]);
+                }
+            },
+        );
+        if local.len() < cfg.min_points {
+            return None;
+        }
+        let steps = (cfg.yaw_range_deg / cfg.yaw_step_deg).floor() as i64;
+        let step = cfg.yaw_step_deg.to_radians();
+        let mut best = (f64::INFINITY, 0.0);
+        // Offsets 0, +1, -1, +2, -2, ...: on equal cost the heading nearest the network's wins.
+        for k in (0..=2 * steps).map(|j| if j % 2 == 1 { (j + 1) / 2 } else { -(j / 2) }) {
+            let yaw = b.yaw + k as f64 * step;
+            let cost = closeness(local, yaw);
+            if cost < best.0 {
+                best = (cost, yaw);
+            }
+        }
+        let yaw = best.1;
+        let (s, c) = yaw.sin_cos();
+        along.clear();
+        across.clear();
+        for &[dx, dy] in local.iter() {
+            along.push(c * dx + s * dy);
+            across.push(-s * dx + c * dy);
+        }
+        let (a_lo, a_hi) = trimmed_extent(along, cfg.trim);
+        let (b_lo, b_hi) = trimmed_extent(across, cfg.trim);
+        let length = b.length.max(a_hi - a_lo);
+        let width = b.width.max(b_hi - b_lo);
+        // The sensor (origin) in the box's frame.
+        let (sa, sb) = (
+            -(c * b.center.x + s * b.center.y),
+            s * b.center.x - c * b.center.y,
+        );
+        // Which of the four faces the points show: [along lo, along hi, across lo, across hi].
+        let cut = faces_cut(local, edge, yaw, [a_lo, a_hi, b_lo, b_hi], cfg.face_band);
+        let shift = |lo, hi, sensor, size, cut: [bool; 2]| {
+            face_shift(lo, hi, sensor, size, cfg.full_span, cut)
+                .clamp(-cfg.max_shift, cfg.max_shift)
+        };
+        let da = shift(a_lo, a_hi, sa, length, [cut[0], cut[1]]);
+        let db = shift(b_lo, b_hi, sb, width, [cut[2], cut[3]]);
+        let center = Vector3::new(
+            b.center.x + c * da - s * db,
+            b.center.y + s * da + c * db,
+            b.center.z,
+        );
+        Some(Box3 {
+            center,
+            length,
+            width,
+            height: b.height,
+            yaw: wrap_angle(yaw),
+        })
+    }
+}
+
+/// The L-shape closeness cost of BEV points (relative to any origin) under heading `yaw`.
+fn closeness(local: &[[f64; 2]], yaw: f64) -> f64 {
+    let (s, c) = yaw.sin_cos();
+    let (mut a0, mut a1, mut b0, mut b1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+    for &[dx, dy] in local {
+        let (a, b) = (c * dx + s * dy, -s * dx + c * dy);
+        (a0, a1, b0, b1) = (a0.min(a), a1.max(a), b0.min(b), b1.max(b));
+    }
+    local
+        .iter()
+        .map(|&[dx, dy]| {
+            let (a, b) = (c * dx + s * dy, -s * dx + c * dy);
+            (a - a0).min(a1 - a).min((b - b0).min(b1 - b))
+        })
+        .sum()
+}
+
+/// The values at ranks `trim * (n - 1)` and `(1 - trim) * (n - 1)` (rounded) of a non-empty slice, which it
+/// reorders.
+fn trimmed_extent(v: &mut [f64], trim: f64) -> (f64, f64) {
+    let last = v.len() - 1;
+    let lo = (trim * last as f64).round() as usize;
+    let hi = last - lo;
+    let a = *v.select_nth_unstable_by(lo, f64::total_cmp).1;
+    let b = *v.select_nth_unstable_by(hi, f64::total_cmp).1;
+    (a, b)
+}
+
+/// Whether each extreme (`ext`: along lo, along hi, across lo, across hi) is the map's field of view rather than
+/// a face: some point within `band` of it lies in an edge column of the map.
+fn faces_cut(local: &[[f64; 2]], edge: &[bool], yaw: f64, ext: [f64; 4], band: f64) -> [bool; 4] {
+    let (s, c) = yaw.sin_cos();
+    let mut cut = [false; 4];
+    for (&[dx, dy], _) in local.iter().zip(edge).filter(|(_, e)| **e) {
+        let (a, b) = (c * dx + s * dy, -s * dx + c * dy);
+        for (k, v) in [a, a, b, b].into_iter().enumerate() {
+            cut[k] |= (v - ext[k]).abs() <= band;
+        }
+    }
+    cut
+}
+
+/// How far to move a box of size `size` along one axis (centred at 0) so that its sensor-facing face lies on the
+/// points' extreme on that side, unless `cut` says that extreme is the field of view (`[lo, hi]`). With the
+/// sensor (at `sensor` on the axis) between the faces: the move that centres the box on the points `[lo, hi]` if
+/// they span at least `full_span * size`, else 0.
+fn face_shift(lo: f64, hi: f64, sensor: f64, size: f64, full_span: f64, cut: [bool; 2]) -> f64 {
+    let half = size / 2.0;
+    if sensor > half {
+        if cut[1] { 0.0 } else { hi - half }
+    } else if sensor < -half {
+        if cut[0] { 0.0 } else { lo + half }
+    } else if hi - lo >= full_span * size {
+        (lo + hi) / 2.0
+    } else {
+        0.0
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,215 @@
+use super::*;
+use proptest::prelude::*;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use velofcn_geom::bev_iou;
+
+/// Points on the faces of `b` that the sensor at the origin sees (outward normal towards it), 5 cm apart with
+/// 2 cm noise, from 0.4 m above the bottom to 0.1 m below the top; plus ground points under the box.
+fn scan_of(b: &Box3, rng: &mut ChaCha8Rng) -> Vec<Vector3<f64>> {
+    let (s, c) = b.yaw.sin_cos();
+    let (u, v) = ([c, s], [-s, c]);
+    let faces = [
+        (u, v, b.length / 2.0, b.width),
+        ([-u[0], -u[1]], v, b.length / 2.0, b.width),
+        (v, u, b.width / 2.0, b.length),
+        ([-v[0], -v[1]], u, b.width / 2.0, b.length),
+    ];
+    let bottom = b.center.z - b.height / 2.0;
+    let mut pts = Vec::new();
+    for (n, t, off, span) in faces {
+        let fc = [b.center.x + n[0] * off, b.center.y + n[1] * off];
+        if n[0] * -fc[0] + n[1] * -fc[1] <= 0.0 {
+            continue;
+        }
+        let mut e = -span / 2.0;
+        while e <= span / 2.0 {
+            for k in 0..4 {
+                let z = bottom + 0.4 + k as f64 * (b.height - 0.5) / 3.0;
+                let noise = |r: &mut ChaCha8Rng| r.random_range(-0.02..0.02);
+                pts.push(Vector3::new(
+                    fc[0] + t[0] * e + noise(rng),
+                    fc[1] + t[1] * e + noise(rng),
+                    z,
+                ));
+            }
+            e += 0.05;
+        }
+    }
+    for i in 0..200 {
+        let (a, w) = ((i % 20) as f64 / 19.0 - 0.5, (i / 20) as f64 / 9.0 - 0.5);
+        let (dx, dy) = (a * b.length * 1.4, w * b.width * 1.4);
+        pts.push(Vector3::new(
+            b.center.x + c * dx - s * dy,
+            b.center.y + s * dx + c * dy,
+            bottom + 0.05,
+        ));
+    }
+    pts
+}
+
+fn fitter_over(pts: &[Vector3<f64>]) -> PointFitter {
+    fitter_cut_at(pts, f64::MIN)
+}
+
+/// The points with x > `x_min`, those within 5 cm of the cut marked as the map's edge column.
+fn fitter_cut_at(pts: &[Vector3<f64>], x_min: f64) -> PointFitter {
+    let mut f = PointFitter::default();
+    pts.iter()
+        .filter(|p| p.x > x_min)
+        .for_each(|&p| f.push(p, p.x < x_min + 0.05));
+    f.index();
+    f
+}
+
+fn fitting() -> PointFitConfig {
+    PointFitConfig {
+        enabled: true,
+        ..Default::default()
+    }
+}
+
+/// A network-like box (heading off by 8-14 degrees, centre off by 0.4-0.5 m, 0.3 m short, 0.1 m narrow)
+/// around a car seen from any side at 8-40 m is refitted to BEV IoU >= 0.85 with the truth, from below 0.8.
+#[test]
+fn refits_a_perturbed_box_onto_the_l_shape() {
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    for trial in 0..40 {
+        let (r, az) = (rng.random_range(8.0..40.0), rng.random_range(-1.2..1.2f64));
+        let truth = Box3::new(
+            Vector3::new(r * az.cos(), r * az.sin(), -0.9),
+            rng.random_range(3.6..4.8),
+            rng.random_range(1.6..1.9),
+            1.5,
+            rng.random_range(-3.1..3.1),
+        );
+        let pts = scan_of(&truth, &mut rng);
+        let mut guess = truth;
+        let sign = if trial % 2 == 0 { 1.0 } else { -1.0 };
+        guess.yaw += sign * rng.random_range(8.0..14.0f64).to_radians();
+        let (off, dir) = (rng.random_range(0.4..0.5), rng.random_range(-3.1..3.1f64));
+        guess.center.x += off * dir.cos();
+        guess.center.y += off * dir.sin();
+        guess.length -= 0.3;
+        guess.width -= 0.1;
+        let before = bev_iou(&guess, &truth);
+        let fitted = fitter_over(&pts)
+            .fit(&fitting(), &guess)
+            .expect("enough points");
+        let after = bev_iou(&fitted, &truth);
+        let dyaw = wrap_angle(fitted.yaw - truth.yaw).abs().to_degrees();
+        assert!(
+            before < 0.8,
+            "trial {trial}: the guess is already good ({before})"
+        );
+        assert!(
+            after >= 0.85,
+            "trial {trial}: IoU {before:.3} -> {after:.3}, heading off by {dyaw:.1} deg"
+        );
+        assert!(dyaw <= 1.5, "trial {trial}: heading off by {dyaw:.1} deg");
+        assert_eq!(fitted.height, guess.height);
+        assert_eq!(fitted.center.z, guess.center.z);
+    }
+}
+
+#[test]
+fn ground_points_do_not_move_the_box() {
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    let truth = Box3::new(Vector3::new(12.0, -4.0, -0.9), 4.2, 1.8, 1.5, 0.4);
+    let pts = scan_of(&truth, &mut rng);
+    let above: Vec<_> = pts.iter().copied().filter(|p| p.z > -1.5).collect();
+    assert!(above.len() < pts.len());
+    let mut guess = truth;
+    guess.yaw += 0.1;
+    let a = fitter_over(&pts).fit(&fitting(), &guess).unwrap();
+    let b = fitter_over(&above).fit(&fitting(), &guess).unwrap();
+    assert_eq!(a, b);
+}
+
+#[test]
+fn too_few_points_keep_the_network_box() {
+    let b = Box3::new(Vector3::new(20.0, 0.0, -0.9), 4.0, 1.7, 1.5, 0.0);
+    let pts: Vec<_> = (0..9)
+        .map(|i| Vector3::new(18.0, -0.8 + 0.2 * i as f64, -0.5))
+        .collect();
+    assert!(fitter_over(&pts).fit(&fitting(), &b).is_none());
+    let mut more = pts.clone();
+    more.push(Vector3::new(18.0, 0.9, -0.5));
+    assert!(fitter_over(&more).fit(&fitting(), &b).is_some());
+}
+
+/// The seen face goes onto the points; a car seen broadside (the sensor between its end faces) is centred on
+/// its points along its length when they span enough of it, and kept otherwise.
+#[test]
+fn face_shift_follows_the_seen_face() {
+    let close = |a: f64, b: f64| (a - b).abs() < 1e-12;
+    let both = [false, false];
+    assert!(close(face_shift(-1.5, 1.9, 30.0, 4.0, 0.8, both), -0.1));
+    assert!(close(face_shift(-1.5, 1.9, -30.0, 4.0, 0.8, both), 0.5));
+    assert!(close(face_shift(-1.5, 1.9, 0.3, 4.0, 0.8, both), 0.2));
+    assert_eq!(face_shift(-1.5, 1.0, 0.3, 4.0, 0.8, both), 0.0);
+    // An extreme that is the field of view's cut is no face.
+    assert_eq!(face_shift(-1.5, 1.9, 30.0, 4.0, 0.8, [false, true]), 0.0);
+    assert!(close(
+        face_shift(-1.5, 1.9, -30.0, 4.0, 0.8, [false, true]),
+        0.5
+    ));
+}
+
+/// A car cut by the field of view (its side face from x = 3.9 m on, its rear face at x = 3.0 m gone, the points
+/// at the cut in the map's edge column): the cut is not taken for the rear face, and the box stays within 0.1 m
+/// of the truth along its length; without the edge marks it would be pulled 0.8 m forward.
+#[test]
+fn a_cut_car_is_not_pulled_onto_the_cut() {
+    let mut rng = ChaCha8Rng::seed_from_u64(2);
+    let truth = Box3::new(Vector3::new(5.0, -6.0, -0.9), 4.0, 1.7, 1.5, 0.0);
+    let pts = scan_of(&truth, &mut rng);
+    let fitted = fitter_cut_at(&pts, 3.9).fit(&fitting(), &truth).unwrap();
+    assert!((fitted.center.x - truth.center.x).abs() < 0.1, "{fitted:?}");
+    let unmarked: Vec<_> = pts.into_iter().filter(|p| p.x > 3.9).collect();
+    let pulled = fitter_over(&unmarked).fit(&fitting(), &truth).unwrap();
+    assert!(pulled.center.x - truth.center.x > 0.5, "{pulled:?}");
+}
+
+#[test]
+fn bad_settings_are_named() {
+    assert!(PointFitConfig::default().validate().is_ok());
+    let bad = PointFitConfig {
+        yaw_step_deg: 0.0,
+        ..Default::default()
+    };
+    let err = bad.validate().unwrap_err().to_string();
+    assert!(err.contains("fit.yaw_step_deg"), "{err}");
+    let bad = PointFitConfig {
+        min_points: 2,
+        ..Default::default()
+    };
+    assert!(bad.validate().is_err());
+}
+
+proptest! {
+    #[test]
+    fn trimmed_extent_matches_a_sort(mut v in proptest::collection::vec(-50.0f64..50.0, 1..200),
+                                      trim in 0.0f64..0.25) {
+        let mut sorted = v.clone();
+        sorted.sort_by(f64::total_cmp);
+        let lo = (trim * (v.len() - 1) as f64).round() as usize;
+        let want = (sorted[lo], sorted[v.len() - 1 - lo]);
+        prop_assert_eq!(trimmed_extent(&mut v, trim), want);
+    }
+
+    /// The closeness cost is invariant to a quarter turn of the heading, and zero for points on two lines.
+    #[test]
+    fn closeness_is_zero_on_an_l_and_quarter_turn_invariant(yaw in -3.0f64..3.0, n in 3usize..40) {
+        let (s, c) = yaw.sin_cos();
+        let mut l = Vec::new();
+        for i in 0..n {
+            let t = i as f64 * 0.1;
+            l.push([c * t, s * t]);
+            l.push([-s * t * 0.5, c * t * 0.5]);
+        }
+        prop_assert!(closeness(&l, yaw) < 1e-9);
+        let q = closeness(&l, yaw + 0.3);
+        prop_assert!((closeness(&l, yaw + 0.3 + std::f64::consts::FRAC_PI_2) - q).abs() < 1e-9 * (1.0 + q));
+    }
+}
