@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, bail};
 use clap::ValueEnum;
 use indicatif::{ProgressBar, ProgressStyle};
-use velofcn_detect::{DetectConfig, Detector, Refine};
+use velofcn_detect::{DetectConfig, Detector, PointFitConfig, Refine};
 use velofcn_eval::plot::{Fig1, write_fig1};
 use velofcn_eval::{Object, evaluate, parse_object_line, read_objects, result_label};
 use velofcn_fcn::{Fcn, InferenceContext, Par};
@@ -62,6 +62,14 @@ pub struct Args {
     /// this many metres around it (0: off, the paper; see `DetectConfig::centre_reach`).
     #[arg(long, default_value_t = DetectConfig::default().centre_reach)]
     pub centre_reach: f64,
+    /// Refit each detection's heading, size and sensor-facing faces to the scan's points inside it, with the
+    /// default `[detect.fit]` settings (not in the paper; see `velofcn_detect::PointFitConfig`).
+    #[arg(long)]
+    pub point_fit: bool,
+    /// Take every detection setting from this pipeline TOML's `[detect]` table (e.g. config/pipeline.toml, so
+    /// the figures are the pipeline's) instead of the flags above.
+    #[arg(long, value_name = "TOML", conflicts_with_all = ["objectness_threshold", "delta", "refine", "centre_reach", "point_fit"])]
+    pub pipeline_config: Option<PathBuf>,
     /// Threads for the network's matrix products (1 = sequential).
     #[arg(long, default_value_t = 1)]
     pub threads: usize,
@@ -186,16 +194,24 @@ fn run_model(args: &Args) -> anyhow::Result<Vec<(Vec<Object>, Vec<Object>)>> {
     let projector = Projector::new(ProjectorConfig::default())?;
     let (rows, cols) = (projector.rows(), projector.cols());
     let mut ctx = InferenceContext::new(fcn.config(), 1, rows, cols)?;
-    let mut detector = Detector::new(DetectConfig {
-        objectness_threshold: args.objectness_threshold,
-        delta: args.delta,
-        centre_reach: args.centre_reach,
-        refine: match args.refine {
-            RefineArg::None => Refine::None,
-            RefineArg::Mean => Refine::MeanOfNeighbours,
+    let detect = match &args.pipeline_config {
+        Some(path) => velofcn_service::PipelineConfig::load(path)?.detect,
+        None => DetectConfig {
+            objectness_threshold: args.objectness_threshold,
+            delta: args.delta,
+            centre_reach: args.centre_reach,
+            refine: match args.refine {
+                RefineArg::None => Refine::None,
+                RefineArg::Mean => Refine::MeanOfNeighbours,
+            },
+            fit: PointFitConfig {
+                enabled: args.point_fit,
+                ..PointFitConfig::default()
+            },
+            ..DetectConfig::default()
         },
-        ..DetectConfig::default()
-    })?;
+    };
+    let mut detector = Detector::new(detect)?;
     let par = if args.threads > 1 {
         Par::rayon(args.threads)
     } else {
