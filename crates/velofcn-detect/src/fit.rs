@@ -58,6 +58,9 @@ pub struct PointFitConfig {
     pub full_span: f64,
     /// Rounds of gathering and fitting, in [1, 5].
     pub passes: u32,
+    /// The heading search looks at every k-th point, k chosen so at most this many (>= 16) are looked at; the
+    /// extents use all. Bounds the cost of near cars of thousands of points.
+    pub search_points: usize,
     /// An extreme of the points with a point of the map's first or last column within this many metres is the
     /// field of view, not a face, and is not moved onto.
     pub face_band: f64,
@@ -76,6 +79,7 @@ impl Default for PointFitConfig {
             max_shift: 0.8,
             full_span: 0.8,
             passes: 2,
+            search_points: 256,
             face_band: 0.3,
         }
     }
@@ -101,6 +105,9 @@ impl PointFitConfig {
         finite_in("fit.face_band", self.face_band, 0.0, 2.0)?;
         if !(1..=5).contains(&self.passes) {
             return Err(invalid("fit.passes", "must be in [1, 5]"));
+        }
+        if self.search_points < 16 {
+            return Err(invalid("fit.search_points", "must be >= 16"));
         }
         if self.min_points < 3 {
             return Err(invalid("fit.min_points", "must be >= 3"));
@@ -195,17 +202,9 @@ impl PointFitter {
             return None;
         }
         let steps = (cfg.yaw_range_deg / cfg.yaw_step_deg).floor() as i64;
-        let step = cfg.yaw_step_deg.to_radians();
-        let mut best = (f64::INFINITY, 0.0);
-        // Offsets 0, +1, -1, +2, -2, ...: on equal cost the heading nearest the network's wins.
-        for k in (0..=2 * steps).map(|j| if j % 2 == 1 { (j + 1) / 2 } else { -(j / 2) }) {
-            let yaw = b.yaw + k as f64 * step;
-            let cost = closeness(local, yaw);
-            if cost < best.0 {
-                best = (cost, yaw);
-            }
-        }
-        let yaw = best.1;
+        // The search looks at every `stride`-th point: at most `search_points` of them.
+        let stride = local.len().div_ceil(cfg.search_points);
+        let yaw = search_heading(local, stride, b.yaw, cfg.yaw_step_deg.to_radians(), steps);
         let (s, c) = yaw.sin_cos();
         along.clear();
         across.clear();
@@ -245,16 +244,40 @@ impl PointFitter {
     }
 }
 
-/// The L-shape closeness cost of BEV points (relative to any origin) under heading `yaw`.
-fn closeness(local: &[[f64; 2]], yaw: f64) -> f64 {
+/// The heading `yaw0 + k * step`, `|k| <= steps`, of least closeness cost: first over every third `k`, then
+/// over the two steps either side of the best of those (the cost varies little over a few steps, and this looks
+/// at about 3x fewer headings). On equal cost the heading nearest `yaw0` wins.
+fn search_heading(local: &[[f64; 2]], stride: usize, yaw0: f64, step: f64, steps: i64) -> f64 {
+    let mut best = (f64::INFINITY, 0i64);
+    let mut try_k = |k: i64, best: &mut (f64, i64)| {
+        let cost = closeness(local, stride, yaw0 + k as f64 * step);
+        if cost < best.0 || (cost == best.0 && k.abs() < best.1.abs()) {
+            *best = (cost, k);
+        }
+    };
+    for k in (-steps..=steps).filter(|k| k % 3 == 0) {
+        try_k(k, &mut best);
+    }
+    let centre = best.1;
+    for k in [centre - 2, centre - 1, centre + 1, centre + 2] {
+        if k.abs() <= steps && k % 3 != 0 {
+            try_k(k, &mut best);
+        }
+    }
+    yaw0 + best.1 as f64 * step
+}
+
+/// The L-shape closeness cost of every `stride`-th BEV point (relative to any origin) under heading `yaw`.
+fn closeness(local: &[[f64; 2]], stride: usize, yaw: f64) -> f64 {
     let (s, c) = yaw.sin_cos();
     let (mut a0, mut a1, mut b0, mut b1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
-    for &[dx, dy] in local {
+    for &[dx, dy] in local.iter().step_by(stride) {
         let (a, b) = (c * dx + s * dy, -s * dx + c * dy);
         (a0, a1, b0, b1) = (a0.min(a), a1.max(a), b0.min(b), b1.max(b));
     }
     local
         .iter()
+        .step_by(stride)
         .map(|&[dx, dy]| {
             let (a, b) = (c * dx + s * dy, -s * dx + c * dy);
             (a - a0).min(a1 - a).min((b - b0).min(b1 - b))

@@ -208,8 +208,8 @@ proptest! {
             l.push([c * t, s * t]);
             l.push([-s * t * 0.5, c * t * 0.5]);
         }
-        prop_assert!(closeness(&l, yaw) < 1e-9);
-        let q = closeness(&l, yaw + 0.3);
-        prop_assert!((closeness(&l, yaw + 0.3 + std::f64::consts::FRAC_PI_2) - q).abs() < 1e-9 * (1.0 + q));
+        prop_assert!(closeness(&l, 1, yaw) < 1e-9);
+        let q = closeness(&l, 1, yaw + 0.3);
+        prop_assert!((closeness(&l, 1, yaw + 0.3 + std::f64::consts::FRAC_PI_2) - q).abs() < 1e-9 * (1.0 + q));
     }
 }
