@@ -54,6 +54,64 @@ pub struct DetectConfig {
     /// Not in the paper; off by default. Refits each detection's heading, size and sensor-facing faces to the
     /// scan's points (the `[detect.fit]` table; see [`PointFitConfig`]).
     pub fit: PointFitConfig,
+    /// Not in the paper; off by default. Drops detections whose (fitted) box has no car's size (the
+    /// `[detect.size_gate]` table).
+    pub size_gate: SizeGate,
+}
+
+/// A bound on the size of a vehicle box. Not in the paper: after the point fit, a box on a wall or a hedge takes
+/// the clutter's extent, and no car is 3 m wide.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SizeGate {
+    /// Whether detections outside the bounds are dropped (and counted in `DetectStats::implausible`).
+    pub enabled: bool,
+    /// Length bounds, metres.
+    pub min_length: f64,
+    /// See `min_length`.
+    pub max_length: f64,
+    /// Width bounds, metres.
+    pub min_width: f64,
+    /// See `min_width`.
+    pub max_width: f64,
+}
+
+impl Default for SizeGate {
+    fn default() -> Self {
+        Self {
+            enabled: false,
+            min_length: 2.4,
+            max_length: 6.5,
+            min_width: 1.3,
+            max_width: 2.2,
+        }
+    }
+}
+
+impl SizeGate {
+    /// Whether a box of this length and width passes (always, when disabled).
+    pub fn admits(&self, length: f64, width: f64) -> bool {
+        !self.enabled
+            || ((self.min_length..=self.max_length).contains(&length)
+                && (self.min_width..=self.max_width).contains(&width))
+    }
+
+    fn validate(&self) -> Result<()> {
+        let ok = |lo: f64, hi: f64| lo.is_finite() && hi.is_finite() && 0.0 <= lo && lo <= hi;
+        if !ok(self.min_length, self.max_length) {
+            return Err(invalid(
+                "size_gate.min_length",
+                "length bounds must be finite with 0 <= min_length <= max_length",
+            ));
+        }
+        if !ok(self.min_width, self.max_width) {
+            return Err(invalid(
+                "size_gate.min_width",
+                "width bounds must be finite with 0 <= min_width <= max_width",
+            ));
+        }
+        Ok(())
+    }
 }
 
 impl Default for DetectConfig {
@@ -68,6 +126,7 @@ impl Default for DetectConfig {
             refine: Refine::None,
             centre_reach: 0.0,
             fit: PointFitConfig::default(),
+            size_gate: SizeGate::default(),
         }
     }
 }
@@ -111,6 +170,7 @@ impl DetectConfig {
                 format!("must be >= 0 m, got {}", self.min_extent),
             ));
         }
+        self.size_gate.validate()?;
         self.fit.validate()
     }
 }
@@ -135,6 +195,34 @@ mod tests {
             ..Default::default()
         };
         assert!(bad.validate().is_err());
+    }
+
+    #[test]
+    fn size_gate_bounds_length_and_width_only_when_enabled() {
+        let mut g = SizeGate::default();
+        assert!(g.admits(9.0, 3.0));
+        g.enabled = true;
+        assert!(g.admits(4.2, 1.8));
+        assert!(g.admits(2.4, 1.3) && g.admits(6.5, 2.2));
+        assert!(
+            !g.admits(4.2, 2.5)
+                && !g.admits(4.2, 1.1)
+                && !g.admits(2.0, 1.8)
+                && !g.admits(7.0, 1.8)
+        );
+        let bad = DetectConfig {
+            size_gate: SizeGate {
+                min_width: 3.0,
+                ..g
+            },
+            ..Default::default()
+        };
+        assert!(bad.validate().is_err());
+        let c: DetectConfig =
+            toml::from_str("[size_gate]\nenabled = true\nmax_width = 2.5\n").unwrap();
+        assert!(
+            c.size_gate.enabled && c.size_gate.max_width == 2.5 && c.size_gate.min_width == 1.3
+        );
     }
 
     #[test]

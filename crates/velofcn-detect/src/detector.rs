@@ -83,7 +83,8 @@ impl Detector {
     /// candidates of all points inside that box (within `inside_margin`); candidates scoring below `min_score`
     /// are outliers. Ties in score go to the lower cell index, so the output is deterministic. With
     /// `fit.enabled` (not in the paper) each detection is then refitted to the map's valid points (see
-    /// [`crate::PointFitConfig`]); the NMS's removals are the network boxes'. With
+    /// [`crate::PointFitConfig`]); the NMS's removals are the network boxes'. With `size_gate.enabled` (not in the
+    /// paper) detections without a car's length and width are then dropped and counted. With
     /// [`Refine::MeanOfNeighbours`] (not in the paper) a pick's box is fitted to the mean corner vector of its
     /// neighbours within `delta` instead of its own, and that box removes the points.
     ///
@@ -124,6 +125,12 @@ impl Detector {
                 }
             }
         }
+        let gate = self.config.size_gate;
+        let before = self.detections.len();
+        self.detections
+            .retain(|d| gate.admits(d.bbox.length, d.bbox.width));
+        self.stats.implausible = before - self.detections.len();
+        self.stats.detections = self.detections.len();
         Ok(&self.detections)
     }
 

@@ -249,7 +249,7 @@ impl PointFitter {
 /// at about 3x fewer headings). On equal cost the heading nearest `yaw0` wins.
 fn search_heading(local: &[[f64; 2]], stride: usize, yaw0: f64, step: f64, steps: i64) -> f64 {
     let mut best = (f64::INFINITY, 0i64);
-    let mut try_k = |k: i64, best: &mut (f64, i64)| {
+    let try_k = |k: i64, best: &mut (f64, i64)| {
         let cost = closeness(local, stride, yaw0 + k as f64 * step);
         if cost < best.0 || (cost == best.0 && k.abs() < best.1.abs()) {
             *best = (cost, k);

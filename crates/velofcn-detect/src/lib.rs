@@ -12,6 +12,7 @@
 //!    lengths).
 //! 3. **Point fit** (not in the paper; `[detect.fit]`, off by default). Each detection's heading, size and
 //!    sensor-facing faces are refitted to the scan's points inside it ([`PointFitConfig`]).
+//!    Then, optionally (`[detect.size_gate]`), boxes without a car's length and width are dropped ([`SizeGate`]).
 //! 4. **Tracking.** [`Tracker`] follows AB3DMOT: a constant-velocity Kalman filter on
 //!    `(x, y, z, yaw, l, w, h)` with velocities, Hungarian assignment (pathfinding's `kuhn_munkres`) on BEV IoU
 //!    or centre distance with a gate, birth after `min_hits`, death after `max_age`, stable ids.
@@ -41,7 +42,7 @@ mod order;
 mod tracker;
 mod types;
 
-pub use config::{DetectConfig, Refine};
+pub use config::{DetectConfig, Refine, SizeGate};
 pub use detector::Detector;
 pub use error::{DetectError, Result};
 pub use fit::PointFitConfig;

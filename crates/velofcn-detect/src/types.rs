@@ -82,4 +82,6 @@ pub struct DetectStats {
     pub detections: usize,
     /// Detections whose box the point fit changed (`fit.enabled` and enough points).
     pub fitted: usize,
+    /// Detections dropped by the size gate (`size_gate.enabled`); not in `detections`.
+    pub implausible: usize,
 }

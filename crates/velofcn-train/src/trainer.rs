@@ -15,7 +15,7 @@ use crate::optim::{OptimConfig, Optimizer};
 use crate::sample::{Sample, TrainFrame};
 use crate::source::FrameSource;
 use crate::val_ap::ApAccumulator;
-use velofcn_detect::{DetectConfig, Detector, PointFitConfig};
+use velofcn_detect::{DetectConfig, Detector, PointFitConfig, SizeGate};
 
 /// Everything that defines a run (with the data source's own config, kept by the caller).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -372,13 +372,17 @@ impl Trainer {
         let mut frame = TrainFrame::default();
         let (mut gl, mut gb) = (vec![0.0; 2 * n], vec![0.0; 24 * n]);
         let (mut err_sum, mut err_count) = (0.0, 0usize);
-        // The pipeline's detection (config/pipeline.toml): the paper's NMS, plus the centre suppression and the
-        // point fit.
+        // The pipeline's detection (config/pipeline.toml): the paper's NMS, plus the centre suppression, the
+        // point fit and the size gate.
         let mut detector = Detector::new(DetectConfig {
             centre_reach: 3.0,
             fit: PointFitConfig {
                 enabled: true,
                 ..PointFitConfig::default()
+            },
+            size_gate: SizeGate {
+                enabled: true,
+                ..SizeGate::default()
             },
             ..DetectConfig::default()
         })?;
