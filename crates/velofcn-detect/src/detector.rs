@@ -116,17 +116,21 @@ impl Detector {
         };
         self.collect_candidates(point_map, n, cols, objectness, boxes);
         self.nms();
+        let before = self.detections.len();
         if self.config.fit.enabled {
             self.fitter.index();
-            for d in &mut self.detections {
-                if let Some(b) = self.fitter.fit(&self.config.fit, &d.bbox) {
-                    d.bbox = b;
-                    self.stats.fitted += 1;
-                }
-            }
+            let (fitter, cfg, stats) = (&mut self.fitter, &self.config.fit, &mut self.stats);
+            self.detections
+                .retain_mut(|d| match fitter.fit(cfg, &d.bbox) {
+                    Some(b) => {
+                        d.bbox = b;
+                        stats.fitted += 1;
+                        fitter.span() >= cfg.min_span
+                    }
+                    None => true,
+                });
         }
         let gate = self.config.size_gate;
-        let before = self.detections.len();
         self.detections
             .retain(|d| gate.admits(d.bbox.length, d.bbox.width));
         self.stats.implausible = before - self.detections.len();

@@ -58,6 +58,9 @@ pub struct PointFitConfig {
     pub full_span: f64,
     /// Rounds of gathering and fitting, in [1, 5].
     pub passes: u32,
+    /// A fitted detection whose points span less than this fraction of both its length and its width is dropped
+    /// (and counted in `DetectStats::implausible`); in [0, 1], 0 keeps all.
+    pub min_span: f64,
     /// The heading search looks at every k-th point, k chosen so at most this many (>= 16) are looked at; the
     /// extents use all. Bounds the cost of near cars of thousands of points.
     pub search_points: usize,
@@ -79,6 +82,7 @@ impl Default for PointFitConfig {
             max_shift: 0.8,
             full_span: 0.8,
             passes: 2,
+            min_span: 0.0,
             search_points: 256,
             face_band: 0.3,
         }
@@ -102,6 +106,7 @@ impl PointFitConfig {
         finite_in("fit.trim", self.trim, 0.0, 0.25)?;
         finite_in("fit.max_shift", self.max_shift, 0.0, 10.0)?;
         finite_in("fit.full_span", self.full_span, 0.5, 1.0)?;
+        finite_in("fit.min_span", self.min_span, 0.0, 1.0)?;
         finite_in("fit.face_band", self.face_band, 0.0, 2.0)?;
         if !(1..=5).contains(&self.passes) {
             return Err(invalid("fit.passes", "must be in [1, 5]"));
@@ -128,6 +133,8 @@ pub(crate) struct PointFitter {
     edge: Vec<bool>,
     along: Vec<f64>,
     across: Vec<f64>,
+    /// The last pass's span: see [`PointFitter::span`].
+    span: f64,
 }
 
 impl PointFitter {
@@ -160,6 +167,13 @@ impl PointFitter {
         Some(fitted)
     }
 
+    /// How much of the last fitted box its points span: the larger of their trimmed extent over the length and
+    /// over the width, in [0, 1]. A car shows at least one whole face; a pedestrian or a cyclist given a car's
+    /// box does not.
+    pub(crate) fn span(&self) -> f64 {
+        self.span
+    }
+
     /// One pass: gather, heading search, size and faces.
     fn fit_once(&mut self, cfg: &PointFitConfig, b: &Box3) -> Option<Box3> {
         let Self {
@@ -170,6 +184,7 @@ impl PointFitter {
             edge,
             along,
             across,
+            span,
         } = self;
         let (s, c) = b.yaw.sin_cos();
         let (hl, hw) = (b.length / 2.0 + cfg.margin, b.width / 2.0 + cfg.margin);
@@ -216,6 +231,7 @@ impl PointFitter {
         let (b_lo, b_hi) = trimmed_extent(across, cfg.trim);
         let length = b.length.max(a_hi - a_lo);
         let width = b.width.max(b_hi - b_lo);
+        *span = ((a_hi - a_lo) / length).max((b_hi - b_lo) / width);
         // The sensor (origin) in the box's frame.
         let (sa, sb) = (
             -(c * b.center.x + s * b.center.y),

@@ -82,6 +82,7 @@ pub struct DetectStats {
     pub detections: usize,
     /// Detections whose box the point fit changed (`fit.enabled` and enough points).
     pub fitted: usize,
-    /// Detections dropped by the size gate (`size_gate.enabled`); not in `detections`.
+    /// Detections dropped by the size gate (`size_gate.enabled`) or whose points span too little of their fitted
+    /// box (`fit.min_span`); not in `detections`.
     pub implausible: usize,
 }

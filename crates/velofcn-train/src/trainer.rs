@@ -378,6 +378,7 @@ impl Trainer {
             centre_reach: 3.0,
             fit: PointFitConfig {
                 enabled: true,
+                min_span: 0.6,
                 ..PointFitConfig::default()
             },
             size_gate: SizeGate {

@@ -112,6 +112,20 @@ fn refits_a_perturbed_box_onto_the_l_shape() {
     }
 }
 
+/// A car's points span its box; a pedestrian's, given a car's box, do not.
+#[test]
+fn span_tells_a_car_from_a_person_in_a_car_box() {
+    let mut rng = ChaCha8Rng::seed_from_u64(4);
+    let car = Box3::new(Vector3::new(15.0, 3.0, -0.9), 4.3, 1.8, 1.5, 0.7);
+    let mut f = fitter_over(&scan_of(&car, &mut rng));
+    f.fit(&fitting(), &car).unwrap();
+    assert!(f.span() > 0.9, "car span {}", f.span());
+    let person = Box3::new(Vector3::new(15.0, 3.0, -0.9), 0.6, 0.6, 1.5, 0.0);
+    let mut f = fitter_over(&scan_of(&person, &mut rng));
+    f.fit(&fitting(), &car).unwrap();
+    assert!(f.span() < 0.5, "person span {}", f.span());
+}
+
 #[test]
 fn ground_points_do_not_move_the_box() {
     let mut rng = ChaCha8Rng::seed_from_u64(9);
