@@ -132,6 +132,25 @@ impl Default for DetectConfig {
 }
 
 impl DetectConfig {
+    /// The pipeline's detection stage, as `config/pipeline.toml`'s `[detect]` sets it (a test checks the two
+    /// agree): the paper's NMS plus the centre suppression (3 m), the point fit with `min_span` 0.6 and the size
+    /// gate. Not in the paper; training's validation runs it.
+    pub fn pipeline() -> Self {
+        Self {
+            centre_reach: 3.0,
+            fit: PointFitConfig {
+                enabled: true,
+                min_span: 0.6,
+                ..PointFitConfig::default()
+            },
+            size_gate: SizeGate {
+                enabled: true,
+                ..SizeGate::default()
+            },
+            ..Self::default()
+        }
+    }
+
     /// Checks every field's range.
     pub fn validate(&self) -> Result<()> {
         if !self.objectness_threshold.is_finite() {

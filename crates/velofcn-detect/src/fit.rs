@@ -237,7 +237,7 @@ impl PointFitter {
             -(c * b.center.x + s * b.center.y),
             s * b.center.x - c * b.center.y,
         );
-        // Which of the four faces the points show: [along lo, along hi, across lo, across hi].
+        // Which extremes are the field of view's cut: [along lo, along hi, across lo, across hi].
         let cut = faces_cut(local, edge, yaw, [a_lo, a_hi, b_lo, b_hi], cfg.face_band);
         let shift = |lo, hi, sensor, size, cut: [bool; 2]| {
             face_shift(lo, hi, sensor, size, cfg.full_span, cut)

@@ -15,7 +15,7 @@ use crate::optim::{OptimConfig, Optimizer};
 use crate::sample::{Sample, TrainFrame};
 use crate::source::FrameSource;
 use crate::val_ap::ApAccumulator;
-use velofcn_detect::{DetectConfig, Detector, PointFitConfig, SizeGate};
+use velofcn_detect::{DetectConfig, Detector};
 
 /// Everything that defines a run (with the data source's own config, kept by the caller).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -105,8 +105,8 @@ pub struct ValReport {
     pub false_neg: usize,
     /// Mean L2 norm of the 24-d box error over vehicle cells, metres.
     pub box_error_m: f64,
-    /// Car BEV AP_R40 at IoU 0.7 in percent, after the pipeline's NMS (see [`crate::val_ap`]); 0 in checkpoints
-    /// written before it existed.
+    /// Car BEV AP_R40 at IoU 0.7 in percent, after the pipeline's detection stage (`DetectConfig::pipeline`; see
+    /// [`crate::val_ap`]); 0 in checkpoints written before it existed.
     #[serde(default)]
     pub bev_ap40: f64,
 }
@@ -372,21 +372,7 @@ impl Trainer {
         let mut frame = TrainFrame::default();
         let (mut gl, mut gb) = (vec![0.0; 2 * n], vec![0.0; 24 * n]);
         let (mut err_sum, mut err_count) = (0.0, 0usize);
-        // The pipeline's detection (config/pipeline.toml): the paper's NMS, plus the centre suppression, the
-        // point fit and the size gate.
-        let mut detector = Detector::new(DetectConfig {
-            centre_reach: 3.0,
-            fit: PointFitConfig {
-                enabled: true,
-                min_span: 0.6,
-                ..PointFitConfig::default()
-            },
-            size_gate: SizeGate {
-                enabled: true,
-                ..SizeGate::default()
-            },
-            ..DetectConfig::default()
-        })?;
+        let mut detector = Detector::new(DetectConfig::pipeline())?;
         let mut ap = ApAccumulator::default();
         let count = if limit == 0 {
             source.len()

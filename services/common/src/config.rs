@@ -301,6 +301,7 @@ mod tests {
         let c = PipelineConfig::load(Path::new(path)).unwrap();
         assert_eq!(c.projection.rows, 64);
         assert_eq!(c.source.rate_hz, 10.0);
+        assert_eq!(c.detect, DetectConfig::pipeline());
     }
 
     #[test]
