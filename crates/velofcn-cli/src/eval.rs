@@ -46,7 +46,7 @@ pub struct Args {
     #[arg(long = "figure-frame")]
     pub figure_frames: Vec<String>,
     /// Detection confidence written as the 16th column (the devkit ranks by it).
-    #[arg(long, value_enum, default_value_t = ScoreArg::CountObjectness)]
+    #[arg(long, value_enum, default_value_t = ScoreArg::Detector)]
     pub score: ScoreArg,
     /// Vehicle probability a cell needs to become a candidate.
     #[arg(long, default_value_t = DetectConfig::default().objectness_threshold)]
@@ -87,11 +87,13 @@ pub enum RefineArg {
 /// How a detection's confidence is made.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 pub enum ScoreArg {
-    /// The NMS score (number of candidates within delta) plus the pick's vehicle probability to break ties.
+    /// The detector's score: the NMS count, unless the `[detect.rank]` table rescores it.
+    Detector,
+    /// The NMS count (number of candidates within delta) plus the pick's vehicle probability to break ties.
     CountObjectness,
     /// The pick's vehicle probability.
     Objectness,
-    /// The NMS score alone.
+    /// The NMS count alone.
     Count,
 }
 
@@ -236,9 +238,10 @@ fn run_model(args: &Args) -> anyhow::Result<Vec<(Vec<Object>, Vec<Object>)>> {
         let path = data_dir.join(format!("{id}.txt"));
         for d in dets {
             let score = match args.score {
-                ScoreArg::CountObjectness => f64::from(d.score) + f64::from(d.objectness),
+                ScoreArg::Detector => f64::from(d.score),
+                ScoreArg::CountObjectness => f64::from(d.count) + f64::from(d.objectness),
                 ScoreArg::Objectness => f64::from(d.objectness),
-                ScoreArg::Count => f64::from(d.score),
+                ScoreArg::Count => f64::from(d.count),
             };
             if let Some(label) = result_label(&frame.calib, &d.bbox, score, KITTI_IMAGE_SIZE) {
                 let line = label.to_line();

@@ -1,6 +1,6 @@
-//! A whole frame through `Detector::detect` (candidates, the NMS with centre suppression, and the point fit or
-//! not), on four simulated HDL-64E scans with the perfect network's maps: the point fit's cost is the difference
-//! between the two rows.
+//! A whole frame through `Detector::detect` on four simulated HDL-64E scans with the perfect network's maps: the
+//! paper's NMS with centre suppression, plus the point fit, and the pipeline's stage (`DetectConfig::pipeline`:
+//! also the gates and the purity ranking). Each stage's cost is the difference between rows.
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
@@ -33,18 +33,28 @@ fn bench(c: &mut Criterion) {
         .collect();
     let mut g = c.benchmark_group("detect_frame");
     g.sample_size(30);
-    for fit in [false, true] {
-        let mut det = Detector::new(DetectConfig {
-            centre_reach: 3.0,
-            fit: PointFitConfig {
-                enabled: fit,
+    let fit = DetectConfig {
+        centre_reach: 3.0,
+        fit: PointFitConfig {
+            enabled: true,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let rows = [
+        (
+            "paper_nms",
+            DetectConfig {
+                centre_reach: 3.0,
                 ..Default::default()
             },
-            ..Default::default()
-        })
-        .unwrap();
-        let name = if fit { "point_fit" } else { "paper_nms" };
-        g.bench_with_input(BenchmarkId::new(name, "4 frames"), &fit, |b, _| {
+        ),
+        ("point_fit", fit),
+        ("pipeline", DetectConfig::pipeline()),
+    ];
+    for (name, config) in rows {
+        let mut det = Detector::new(config).unwrap();
+        g.bench_function(BenchmarkId::new(name, "4 frames"), |b| {
             b.iter(|| {
                 let mut n = 0;
                 for m in &frames {

@@ -2,6 +2,7 @@
 
 use crate::error::{Result, invalid};
 use crate::fit::PointFitConfig;
+use crate::rank::RankConfig;
 use serde::{Deserialize, Serialize};
 
 /// How a picked box is made from its candidates.
@@ -57,6 +58,9 @@ pub struct DetectConfig {
     /// Not in the paper; off by default. Drops detections whose (fitted) box has no car's size (the
     /// `[detect.size_gate]` table).
     pub size_gate: SizeGate,
+    /// Not in the paper; the paper's count by default. How detections are scored, and whether overlapping ones
+    /// are dropped (the `[detect.rank]` table; see [`RankConfig`]).
+    pub rank: RankConfig,
 }
 
 /// A bound on the size of a vehicle box. Not in the paper: after the point fit, a box on a wall or a hedge takes
@@ -127,14 +131,15 @@ impl Default for DetectConfig {
             centre_reach: 0.0,
             fit: PointFitConfig::default(),
             size_gate: SizeGate::default(),
+            rank: RankConfig::default(),
         }
     }
 }
 
 impl DetectConfig {
     /// The pipeline's detection stage, as `config/pipeline.toml`'s `[detect]` sets it (a test checks the two
-    /// agree): the paper's NMS plus the centre suppression (3 m), the point fit with `min_span` 0.6 and the size
-    /// gate. Not in the paper; training's validation runs it.
+    /// agree): the paper's NMS plus the centre suppression (3 m), the point fit with `min_span` 0.6, the size
+    /// gate and the purity ranking without overlaps. Not in the paper; training's validation runs it.
     pub fn pipeline() -> Self {
         Self {
             centre_reach: 3.0,
@@ -146,6 +151,12 @@ impl DetectConfig {
             size_gate: SizeGate {
                 enabled: true,
                 ..SizeGate::default()
+            },
+            rank: RankConfig {
+                count_exp: 0.5,
+                support_exp: 0.5,
+                purity_exp: 3.0,
+                max_bev_iou: 0.0,
             },
             ..Self::default()
         }
@@ -190,6 +201,7 @@ impl DetectConfig {
             ));
         }
         self.size_gate.validate()?;
+        self.rank.validate()?;
         self.fit.validate()
     }
 }

@@ -19,6 +19,7 @@ pub struct Detector {
     vecs: Vec<[f64; CODE]>,
     counts: Vec<u32>,
     order: Vec<u32>,
+    ranked: Vec<Detection>,
     hist: Vec<u32>,
     removed: Vec<bool>,
     index: NeighbourIndex,
@@ -53,6 +54,7 @@ impl Detector {
             vecs: Vec::new(),
             counts: Vec::new(),
             order: Vec::new(),
+            ranked: Vec::new(),
             hist: Vec::new(),
             removed: Vec::new(),
             index: NeighbourIndex::new(),
@@ -84,7 +86,9 @@ impl Detector {
     /// are outliers. Ties in score go to the lower cell index, so the output is deterministic. With
     /// `fit.enabled` (not in the paper) each detection is then refitted to the map's valid points (see
     /// [`crate::PointFitConfig`]); the NMS's removals are the network boxes'. With `size_gate.enabled` (not in the
-    /// paper) detections without a car's length and width are then dropped and counted. With
+    /// paper) detections without a car's length and width are then dropped and counted. Unless `rank` is the
+    /// paper's (see [`crate::RankConfig`]), the detections are then rescored, ordered by score and overlapping
+    /// ones dropped and counted. With
     /// [`Refine::MeanOfNeighbours`] (not in the paper) a pick's box is fitted to the mean corner vector of its
     /// neighbours within `delta` instead of its own, and that box removes the points.
     ///
@@ -117,8 +121,10 @@ impl Detector {
         self.collect_candidates(point_map, n, cols, objectness, boxes);
         self.nms();
         let before = self.detections.len();
-        if self.config.fit.enabled {
+        if self.config.fit.enabled || self.config.rank.needs_purity() {
             self.fitter.index();
+        }
+        if self.config.fit.enabled {
             let (fitter, cfg, stats) = (&mut self.fitter, &self.config.fit, &mut self.stats);
             self.detections
                 .retain_mut(|d| match fitter.fit(cfg, &d.bbox) {
@@ -134,6 +140,16 @@ impl Detector {
         self.detections
             .retain(|d| gate.admits(d.bbox.length, d.bbox.width));
         self.stats.implausible = before - self.detections.len();
+        if !self.config.rank.is_paper() {
+            self.stats.overlapping = crate::rank::rank(
+                &self.config.rank,
+                &self.config.fit,
+                &self.fitter,
+                &mut self.detections,
+                &mut self.ranked,
+                &mut self.order,
+            );
+        }
         self.stats.detections = self.detections.len();
         Ok(&self.detections)
     }
@@ -177,7 +193,7 @@ impl Detector {
         );
         let (bg, fg) = obj.split_at(n);
         let thr = self.config.objectness_threshold;
-        let fit = self.config.fit.enabled;
+        let gather = self.config.fit.enabled || self.config.rank.needs_purity();
         for k in 0..n {
             if mask[k] == 0.0 {
                 continue;
@@ -195,9 +211,9 @@ impl Detector {
                 continue;
             }
             let point = Vector3::new(x as f64, y as f64, z as f64);
-            if fit {
+            if gather {
                 let col = k % cols;
-                self.fitter.push(point, col == 0 || col + 1 == cols);
+                self.fitter.push(point, col == 0 || col + 1 == cols, fg[k]);
             }
             if !(fg[k] > bg[k] && fg[k] > thr) {
                 continue;
@@ -322,6 +338,7 @@ impl Detector {
             detections.push(Detection {
                 bbox,
                 score: counts[i] as f32,
+                count: counts[i],
                 objectness: candidates[i].objectness,
                 num_points: support,
                 class: DetectionClass::Vehicle,

@@ -127,6 +127,8 @@ pub(crate) struct PointFitter {
     points: Vec<Vector3<f64>>,
     /// Whether each point lies in the map's first or last column.
     at_edge: Vec<bool>,
+    /// Each point's vehicle probability.
+    vehicle: Vec<f32>,
     grid: PointGrid,
     /// The gathered points relative to the box centre (BEV), and their coordinates along and across a heading.
     local: Vec<[f64; 2]>,
@@ -142,12 +144,15 @@ impl PointFitter {
     pub(crate) fn clear(&mut self) {
         self.points.clear();
         self.at_edge.clear();
+        self.vehicle.clear();
     }
 
-    /// Adds one valid point of the scan (sensor frame); `at_edge`: it lies in the map's first or last column.
-    pub(crate) fn push(&mut self, p: Vector3<f64>, at_edge: bool) {
+    /// Adds one valid point of the scan (sensor frame); `at_edge`: it lies in the map's first or last column;
+    /// `vehicle`: its vehicle probability.
+    pub(crate) fn push(&mut self, p: Vector3<f64>, at_edge: bool, vehicle: f32) {
         self.points.push(p);
         self.at_edge.push(at_edge);
+        self.vehicle.push(vehicle);
     }
 
     /// Indexes the points pushed since [`PointFitter::clear`]; call once before [`PointFitter::fit`].
@@ -174,6 +179,17 @@ impl PointFitter {
         self.span
     }
 
+    /// The box's purity: the mean vehicle probability of the indexed points the fit would gather for `b` (see
+    /// step 1 of the module docs), or `None` when there are none. See [`crate::RankConfig`].
+    pub(crate) fn purity(&self, cfg: &PointFitConfig, b: &Box3) -> Option<f64> {
+        let (mut sum, mut n) = (0.0, 0usize);
+        for_each_gathered(&self.points, &self.grid, cfg, b, |i| {
+            sum += f64::from(self.vehicle[i]);
+            n += 1;
+        });
+        (n > 0).then(|| sum / n as f64)
+    }
+
     /// One pass: gather, heading search, size and faces.
     fn fit_once(&mut self, cfg: &PointFitConfig, b: &Box3) -> Option<Box3> {
         let Self {
@@ -185,34 +201,14 @@ impl PointFitter {
             along,
             across,
             span,
+            ..
         } = self;
-        let (s, c) = b.yaw.sin_cos();
-        let (hl, hw) = (b.length / 2.0 + cfg.margin, b.width / 2.0 + cfg.margin);
-        let reach = hl.hypot(hw);
-        let (z0, z1) = (
-            b.center.z - b.height / 2.0 + cfg.clearance,
-            b.center.z + b.height / 2.0 + cfg.clearance,
-        );
         local.clear();
         edge.clear();
-        grid.for_each_near(
-            b.center.x - reach,
-            b.center.x + reach,
-            b.center.y - reach,
-            b.center.y + reach,
-            |i| {
-                let p = &points[i];
-                let (dx, dy) = (p.x - b.center.x, p.y - b.center.y);
-                if (c * dx + s * dy).abs() <= hl
-                    && (-s * dx + c * dy).abs() <= hw
-                    && p.z > z0
-                    && p.z < z1
-                {
-                    local.push([dx, dy]);
-                    edge.push(at_edge[i]);
-                }
-            },
-        );
+        for_each_gathered(points, grid, cfg, b, |i| {
+            local.push([points[i].x - b.center.x, points[i].y - b.center.y]);
+            edge.push(at_edge[i]);
+        });
         if local.len() < cfg.min_points {
             return None;
         }
@@ -258,6 +254,41 @@ impl PointFitter {
             yaw: wrap_angle(yaw),
         })
     }
+}
+
+/// Calls `f` with the index of each of `points` (indexed by `grid`) inside `b` grown by `cfg.margin` in length and
+/// width, above its bottom plus `cfg.clearance` and below its top plus `cfg.clearance`.
+fn for_each_gathered(
+    points: &[Vector3<f64>],
+    grid: &PointGrid,
+    cfg: &PointFitConfig,
+    b: &Box3,
+    mut f: impl FnMut(usize),
+) {
+    let (s, c) = b.yaw.sin_cos();
+    let (hl, hw) = (b.length / 2.0 + cfg.margin, b.width / 2.0 + cfg.margin);
+    let reach = hl.hypot(hw);
+    let (z0, z1) = (
+        b.center.z - b.height / 2.0 + cfg.clearance,
+        b.center.z + b.height / 2.0 + cfg.clearance,
+    );
+    grid.for_each_near(
+        b.center.x - reach,
+        b.center.x + reach,
+        b.center.y - reach,
+        b.center.y + reach,
+        |i| {
+            let p = &points[i];
+            let (dx, dy) = (p.x - b.center.x, p.y - b.center.y);
+            if (c * dx + s * dy).abs() <= hl
+                && (-s * dx + c * dy).abs() <= hw
+                && p.z > z0
+                && p.z < z1
+            {
+                f(i);
+            }
+        },
+    );
 }
 
 /// The heading `yaw0 + k * step`, `|k| <= steps`, of least closeness cost: first over every third `k`, then

@@ -57,6 +57,7 @@ mod tests {
         Detection {
             bbox: b,
             score: 37.0,
+            count: 37,
             objectness: 0.9,
             num_points: 30,
             class: DetectionClass::Vehicle,

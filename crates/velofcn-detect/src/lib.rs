@@ -13,6 +13,8 @@
 //! 3. **Point fit** (not in the paper; `[detect.fit]`, off by default). Each detection's heading, size and
 //!    sensor-facing faces are refitted to the scan's points inside it ([`PointFitConfig`]).
 //!    Then, optionally (`[detect.size_gate]`), boxes without a car's length and width are dropped ([`SizeGate`]).
+//!    Then, optionally (`[detect.rank]`), detections are rescored by the purity of their box and overlapping
+//!    ones dropped ([`RankConfig`]).
 //! 4. **Tracking.** [`Tracker`] follows AB3DMOT: a constant-velocity Kalman filter on
 //!    `(x, y, z, yaw, l, w, h)` with velocities, Hungarian assignment (pathfinding's `kuhn_munkres`) on BEV IoU
 //!    or centre distance with a gate, birth after `min_hits`, death after `max_age`, stable ids.
@@ -39,6 +41,7 @@ mod hot;
 pub mod index;
 mod kitti;
 mod order;
+mod rank;
 mod tracker;
 mod types;
 
@@ -47,5 +50,6 @@ pub use detector::Detector;
 pub use error::{DetectError, Result};
 pub use fit::PointFitConfig;
 pub use kitti::{detection_to_kitti_label, detections_to_kitti_labels};
+pub use rank::RankConfig;
 pub use tracker::{Association, Track, Tracker, TrackerConfig, TrackerStats};
 pub use types::{Candidate, DetectStats, Detection, DetectionClass};

@@ -17,8 +17,11 @@ pub struct Detection {
     /// The box in the sensor (lidar) frame: geometric centre, length/width/height in metres, yaw about +z in
     /// radians (the heading of the length axis from +x, in (-pi, pi]).
     pub bbox: Box3,
-    /// The paper's NMS score: the number of candidates within delta of the picked one (itself included).
+    /// The confidence that ranks detections: the paper's count unless `[detect.rank]` says otherwise (see
+    /// [`crate::RankConfig`]).
     pub score: f32,
+    /// The paper's NMS score: the number of candidates within delta of the picked one (itself included).
+    pub count: u32,
     /// The vehicle probability of the picked candidate's cell.
     pub objectness: f32,
     /// Candidate points inside the box that this pick removed, the picked one included (its support).
@@ -85,4 +88,7 @@ pub struct DetectStats {
     /// Detections dropped by the size gate (`size_gate.enabled`) or whose points span too little of their fitted
     /// box (`fit.min_span`); not in `detections`.
     pub implausible: usize,
+    /// Detections dropped because their box overlaps a higher-scored one (`rank.max_bev_iou`); not in
+    /// `detections`.
+    pub overlapping: usize,
 }

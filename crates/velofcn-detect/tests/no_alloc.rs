@@ -26,17 +26,22 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
-/// Both with the paper's NMS alone and with the point fit.
+/// With the paper's NMS alone, with the point fit, and with the pipeline's stage (fit, gates, ranking).
 #[test]
 fn detect_allocates_nothing_after_warm_up() {
-    for fit in [false, true] {
-        check(velofcn_detect::DetectConfig {
-            fit: velofcn_detect::PointFitConfig {
-                enabled: fit,
-                ..Default::default()
-            },
+    let fit = velofcn_detect::DetectConfig {
+        fit: velofcn_detect::PointFitConfig {
+            enabled: true,
             ..Default::default()
-        });
+        },
+        ..Default::default()
+    };
+    for config in [
+        velofcn_detect::DetectConfig::default(),
+        fit,
+        velofcn_detect::DetectConfig::pipeline(),
+    ] {
+        check(config);
     }
 }
 
@@ -71,8 +76,7 @@ fn check(config: velofcn_detect::DetectConfig) {
     assert_eq!(
         after - before,
         0,
-        "detect allocated {} times (point fit {})",
+        "detect allocated {} times ({config:?})",
         after - before,
-        config.fit.enabled
     );
 }

@@ -49,6 +49,18 @@ fn point_fit_keeps_the_perfect_network_on_the_cars() {
     );
 }
 
+/// The pipeline's ranking (purity, no overlaps; not in the paper) keeps every car of a perfect network.
+#[test]
+fn purity_ranking_keeps_the_perfect_network_on_the_cars() {
+    perfect_network_on_simulated_frames(
+        DetectConfig {
+            rank: DetectConfig::pipeline().rank,
+            ..Default::default()
+        },
+        0.9,
+    );
+}
+
 /// Every car with >= 5 points found once, at BEV IoU >= `min_iou`, and at a mean IoU >= 0.95.
 fn perfect_network_on_simulated_frames(config: DetectConfig, min_iou: f64) {
     let proj = default_projector();

@@ -146,6 +146,7 @@ fn det(b: Box3) -> Detection {
     Detection {
         bbox: b,
         score: 20.0,
+        count: 20,
         objectness: 0.9,
         num_points: 40,
         class: DetectionClass::Vehicle,

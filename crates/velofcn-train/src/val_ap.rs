@@ -103,6 +103,7 @@ mod tests {
         Detection {
             bbox: b,
             score,
+            count: score as u32,
             objectness: 0.9,
             num_points: 10,
             class: DetectionClass::Vehicle,

@@ -57,7 +57,7 @@ fn fitter_cut_at(pts: &[Vector3<f64>], x_min: f64) -> PointFitter {
     let mut f = PointFitter::default();
     pts.iter()
         .filter(|p| p.x > x_min)
-        .for_each(|&p| f.push(p, p.x < x_min + 0.05));
+        .for_each(|&p| f.push(p, p.x < x_min + 0.05, 1.0));
     f.index();
     f
 }

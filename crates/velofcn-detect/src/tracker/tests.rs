@@ -5,6 +5,7 @@ fn det(x: f64, y: f64) -> Detection {
     Detection {
         bbox: Box3::new(Vector3::new(x, y, -0.9), 4.2, 1.8, 1.5, 0.0),
         score: 10.0,
+        count: 10,
         objectness: 1.0,
         num_points: 50,
         class: DetectionClass::Vehicle,

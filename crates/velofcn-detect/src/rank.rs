@@ -1,0 +1,238 @@
+//! **Not in the paper.** How the detections are scored and ordered, and overlapping ones dropped (the
+//! `[detect.rank]` table).
+//!
+//! The paper's confidence is a pick's count: the number of candidates within delta of it. A count says how many
+//! cells agree on a box, not whether the box holds a car: a wall or a hedge where a few dozen cells fire gives a
+//! count as high as a far car's. With the scan's points at hand a box's **purity** says more: the mean vehicle
+//! probability of the points inside it (the points the point fit gathers: the box grown by `fit.margin` in length
+//! and width, from its bottom plus `fit.clearance` to its top plus `fit.clearance`). A car's box is full of
+//! vehicle points; a box on clutter holds mostly background points around the few that fired. The score is
+//!
+//! `score = count^count_exp * support^support_exp * purity^purity_exp`
+//!
+//! where `support` is the number of candidates the pick removed ([`crate::Detection::num_points`]). The paper is
+//! `(1, 0, 0)`. Detections are then ordered by score, and with `max_bev_iou < 1` a detection whose bird's-eye
+//! box overlaps a higher-scored kept one by more than that IoU is dropped: two vehicles never overlap.
+
+use crate::Detection;
+use crate::error::{Result, invalid};
+use crate::fit::{PointFitConfig, PointFitter};
+use serde::{Deserialize, Serialize};
+use velofcn_geom::bev_iou;
+
+/// Settings of the scoring (the `[detect.rank]` table); the default is the paper's count.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RankConfig {
+    /// Exponent of the paper's count, in [0, 8].
+    pub count_exp: f64,
+    /// Exponent of the support (candidates the pick removed), in [0, 8].
+    pub support_exp: f64,
+    /// Exponent of the purity (the mean vehicle probability of the points in the box), in [0, 8].
+    pub purity_exp: f64,
+    /// A detection whose BEV IoU with a higher-scored kept one exceeds this is dropped (and counted in
+    /// `DetectStats::overlapping`), in [0, 1]; 1 keeps all, 0 drops any overlap.
+    pub max_bev_iou: f64,
+}
+
+impl Default for RankConfig {
+    fn default() -> Self {
+        Self {
+            count_exp: 1.0,
+            support_exp: 0.0,
+            purity_exp: 0.0,
+            max_bev_iou: 1.0,
+        }
+    }
+}
+
+impl RankConfig {
+    /// Whether this is the paper's ranking: the count as the score, no overlap test.
+    pub fn is_paper(&self) -> bool {
+        *self == Self::default()
+    }
+
+    /// Whether the score needs the purity (and so the scan's points).
+    pub fn needs_purity(&self) -> bool {
+        self.purity_exp != 0.0
+    }
+
+    /// The score of a detection (see the module docs); a count of 1 and exponent 1 give exactly 1.
+    pub fn score(&self, count: u32, support: u32, purity: f64) -> f32 {
+        let pow = |v: f64, e: f64| if e == 0.0 { 1.0 } else { v.max(0.0).powf(e) };
+        (pow(f64::from(count), self.count_exp)
+            * pow(f64::from(support), self.support_exp)
+            * pow(purity, self.purity_exp)) as f32
+    }
+
+    /// Checks every field's range.
+    pub fn validate(&self) -> Result<()> {
+        for (field, v) in [
+            ("rank.count_exp", self.count_exp),
+            ("rank.support_exp", self.support_exp),
+            ("rank.purity_exp", self.purity_exp),
+        ] {
+            if !(v.is_finite() && (0.0..=8.0).contains(&v)) {
+                return Err(invalid(field, format!("must be in [0, 8], got {v}")));
+            }
+        }
+        if !(self.max_bev_iou.is_finite() && (0.0..=1.0).contains(&self.max_bev_iou)) {
+            return Err(invalid(
+                "rank.max_bev_iou",
+                format!("must be in [0, 1], got {}", self.max_bev_iou),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Scores `detections` (see the module docs; a box with no points in it takes its pick's vehicle probability as
+/// its purity), orders them by score from high to low (by their former order among equal scores) and drops the
+/// overlapping ones. `scratch` and `order` are reused buffers. Returns how many were dropped.
+pub(crate) fn rank(
+    cfg: &RankConfig,
+    fit: &PointFitConfig,
+    fitter: &PointFitter,
+    detections: &mut Vec<Detection>,
+    scratch: &mut Vec<Detection>,
+    order: &mut Vec<u32>,
+) -> usize {
+    for d in detections.iter_mut() {
+        let purity = if cfg.needs_purity() {
+            fitter
+                .purity(fit, &d.bbox)
+                .unwrap_or(f64::from(d.objectness))
+        } else {
+            1.0
+        };
+        d.score = cfg.score(d.count, d.num_points, purity);
+    }
+    order.clear();
+    order.extend(0..detections.len() as u32);
+    order.sort_unstable_by(|&a, &b| {
+        let (sa, sb) = (detections[a as usize].score, detections[b as usize].score);
+        sb.total_cmp(&sa).then(a.cmp(&b))
+    });
+    scratch.clear();
+    scratch.extend(order.iter().map(|&i| detections[i as usize]));
+    detections.clear();
+    let mut dropped = 0;
+    for d in scratch.iter() {
+        let overlaps = cfg.max_bev_iou < 1.0
+            && detections
+                .iter()
+                .any(|k| bev_iou(&k.bbox, &d.bbox) > cfg.max_bev_iou);
+        if overlaps {
+            dropped += 1;
+        } else {
+            detections.push(*d);
+        }
+    }
+    dropped
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_default_is_the_count() {
+        let r = RankConfig::default();
+        assert!(r.is_paper() && !r.needs_purity());
+        assert_eq!(r.score(37, 5, 0.2), 37.0);
+    }
+
+    #[test]
+    fn the_score_is_the_product_of_powers() {
+        let r = RankConfig {
+            count_exp: 0.5,
+            support_exp: 0.5,
+            purity_exp: 3.0,
+            max_bev_iou: 0.0,
+        };
+        let want = (16.0f64 * 4.0).sqrt() * 0.5f64.powi(3);
+        assert!((f64::from(r.score(16, 4, 0.5)) - want).abs() < 1e-6);
+        // A pure box outranks a busier one on clutter.
+        assert!(r.score(20, 20, 0.9) > r.score(40, 40, 0.4));
+    }
+
+    fn det(x: f64, count: u32, support: u32) -> Detection {
+        Detection {
+            bbox: velofcn_geom::Box3::new(nalgebra::Vector3::new(x, 0.0, -0.9), 4.0, 1.8, 1.5, 0.0),
+            score: count as f32,
+            count,
+            objectness: 0.9,
+            num_points: support,
+            class: crate::DetectionClass::Vehicle,
+        }
+    }
+
+    /// A car at x = 10 m full of vehicle points, a box on clutter at x = 20 m with a higher count whose points are
+    /// mostly background, and a duplicate of the car shifted 1 m: ranked by purity the car comes first, the
+    /// clutter last, and the duplicate is dropped.
+    #[test]
+    fn purity_ranks_the_car_above_clutter_and_drops_the_overlap() {
+        let mut fitter = PointFitter::default();
+        for i in 0..100 {
+            let (dx, dy) = ((i % 10) as f64 * 0.35 - 1.6, (i / 10) as f64 * 0.16 - 0.75);
+            fitter.push(nalgebra::Vector3::new(10.0 + dx, dy, -0.6), false, 0.95);
+            fitter.push(
+                nalgebra::Vector3::new(20.0 + dx, dy, -0.6),
+                false,
+                if i < 20 { 0.9 } else { 0.1 },
+            );
+        }
+        fitter.index();
+        let cfg = RankConfig {
+            count_exp: 0.5,
+            support_exp: 0.5,
+            purity_exp: 3.0,
+            max_bev_iou: 0.0,
+        };
+        let fit = PointFitConfig::default();
+        let (mut scratch, mut order) = (Vec::new(), Vec::new());
+        let mut dets = vec![det(20.0, 60, 20), det(11.0, 35, 30), det(10.0, 40, 90)];
+        let dropped = rank(&cfg, &fit, &fitter, &mut dets, &mut scratch, &mut order);
+        assert_eq!(dropped, 1);
+        let xs: Vec<f64> = dets.iter().map(|d| d.bbox.center.x).collect();
+        assert_eq!(xs, [10.0, 20.0]);
+        assert!(dets[0].score > dets[1].score);
+        assert_eq!((dets[0].count, dets[1].count), (40, 60));
+        // Keeping all: three boxes, the duplicate between the car and the clutter.
+        let keep = RankConfig {
+            max_bev_iou: 1.0,
+            ..cfg
+        };
+        let mut dets = vec![det(20.0, 60, 20), det(11.0, 35, 30), det(10.0, 40, 90)];
+        assert_eq!(
+            rank(&keep, &fit, &fitter, &mut dets, &mut scratch, &mut order),
+            0
+        );
+        let xs: Vec<f64> = dets.iter().map(|d| d.bbox.center.x).collect();
+        assert_eq!(xs, [10.0, 11.0, 20.0]);
+    }
+
+    #[test]
+    fn out_of_range_settings_are_named() {
+        let bad = RankConfig {
+            purity_exp: -1.0,
+            ..Default::default()
+        };
+        assert!(
+            bad.validate()
+                .unwrap_err()
+                .to_string()
+                .contains("rank.purity_exp")
+        );
+        let bad = RankConfig {
+            max_bev_iou: 1.5,
+            ..Default::default()
+        };
+        assert!(
+            bad.validate()
+                .unwrap_err()
+                .to_string()
+                .contains("rank.max_bev_iou")
+        );
+    }
+}
