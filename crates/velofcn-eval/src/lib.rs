@@ -7,7 +7,7 @@
 //!   and detection counts beside each AP: on a small set AP can only move in steps of the ground-truth count.
 //! - [`Object`]: one label line as the devkit reads it; [`read_objects`] parses label and result files the way
 //!   the devkit's `fscanf` loop does.
-//! - [`plot`]: the precision-recall curve and the four panels of Fig. 1 as PNG (text-free, colours documented).
+//! - [`plot`]: the precision-recall curve and the four panels of Fig. 1 as PNG, with titles and legends.
 //!
 //! ```
 //! use velofcn_eval::{evaluate, Difficulty, Kind, Metric, Object};

@@ -1,9 +1,11 @@
-//! Pictures: the precision-recall curve and the four panels of the paper's Fig. 1, as text-free PNGs.
+//! Pictures: the precision-recall curve and the four panels of the paper's Fig. 1, as PNGs with titles and
+//! legends in an 8 x 8 bitmap font.
 //!
-//! Colours (documented here because the pictures carry no text):
+//! Colours:
 //! - PR curve ([`pr_curve_png`]): white background, light grey grid every 0.1, recall on x (0..1, left to
 //!   right), precision on y (0..1, bottom to top); Easy [`EASY`] green, Moderate [`MODERATE`] blue, Hard
-//!   [`HARD`] red. Each curve is the devkit's interpolated precision at the 41 recall samples `i / 40`.
+//!   [`HARD`] red, named with their APs in the legend. Each curve is the devkit's interpolated precision at the
+//!   41 recall samples `i / 40`.
 //! - Panels (a) and (b) ([`map_png`]): one map cell is `sx x sy` pixels, row 0 at the top, column 0 at the left
 //!   (the +y side), as the sensor sees it. Empty cells are black; values use [`ramp`] (dark blue low, yellow
 //!   high): (a) the d channel, near bright / far dark; (b) the vehicle confidence 0..1.
@@ -43,22 +45,42 @@ pub const DETECTION: Rgb = [30, 70, 230];
 const GRID: Rgb = [225, 225, 225];
 const AXES: Rgb = [0, 0, 0];
 const WHITE: Rgb = [255, 255, 255];
+const TICKS: Rgb = [140, 140, 140];
 
-/// Draws precision-recall curves (41 samples each, recall `i / 40`) with their colours; values are clamped to
-/// [0, 1], NaN drawn as 0.
-pub fn pr_curve_png(path: &Path, curves: &[(&[f64], Rgb)]) -> Result<(), EvalError> {
-    let (w, h, m) = (640usize, 460usize, 40.0);
+/// One curve of a precision-recall plot.
+#[derive(Debug, Clone, Copy)]
+pub struct PrCurve<'a> {
+    /// The devkit's interpolated precision at the 41 recall samples `i / 40`.
+    pub precision: &'a [f64],
+    /// Its colour.
+    pub color: Rgb,
+    /// Its line in the legend (for example `"Moderate AP40 75.0, 1739 cars"`).
+    pub label: &'a str,
+}
+
+/// Draws precision-recall curves (41 samples each, recall `i / 40`) under `title`, with ticks every 0.2, the axis
+/// names and a legend of the curves' labels in their colours; values are clamped to [0, 1], NaN drawn as 0.
+pub fn pr_curve_png(path: &Path, title: &str, curves: &[PrCurve<'_>]) -> Result<(), EvalError> {
+    let (w, h) = (640usize, 480usize);
+    let (left, right, top, bottom) = (56.0, 24.0, 44.0, 52.0);
     let mut c = Canvas::new(w, h, WHITE);
-    let (pw, ph) = (w as f64 - 2.0 * m, h as f64 - 2.0 * m);
-    let to_px = |r: f64, p: f64| (m + r * pw, m + (1.0 - p) * ph);
+    let (pw, ph) = (w as f64 - left - right, h as f64 - top - bottom);
+    let to_px = |r: f64, p: f64| (left + r * pw, top + (1.0 - p) * ph);
     for k in 0..=10 {
         let t = f64::from(k) / 10.0;
         let (x, _) = to_px(t, 0.0);
         let (_, y) = to_px(0.0, t);
-        c.line(x, m, x, m + ph, 1, GRID);
-        c.line(m, y, m + pw, y, 1, GRID);
+        c.line(x, top, x, top + ph, 1, GRID);
+        c.line(left, y, left + pw, y, 1, GRID);
+        if k % 2 == 0 {
+            let tick = format!("{t:.1}");
+            let tw = canvas::text_width(&tick, 1);
+            c.text(x as i64 - tw / 2, (top + ph) as i64 + 8, &tick, 1, AXES);
+            c.text(left as i64 - tw - 8, y as i64 - 4, &tick, 1, AXES);
+        }
     }
-    for (values, color) in curves {
+    for curve in curves {
+        let values = curve.precision;
         if values.len() != N_SAMPLE_PTS {
             return Err(EvalError::Size {
                 what: "precision curve",
@@ -77,21 +99,59 @@ pub fn pr_curve_png(path: &Path, curves: &[(&[f64], Rgb)]) -> Result<(), EvalErr
             let r = |k: usize| k as f64 / (N_SAMPLE_PTS - 1) as f64;
             let (x0, y0) = to_px(r(i - 1), clean(values[i - 1]));
             let (x1, y1) = to_px(r(i), clean(values[i]));
-            c.line(x0, y0, x1, y1, 3, *color);
+            c.line(x0, y0, x1, y1, 3, curve.color);
         }
     }
-    c.line(m, m, m, m + ph, 2, AXES);
-    c.line(m, m + ph, m + pw, m + ph, 2, AXES);
-    c.line(m + pw, m, m + pw, m + ph, 1, AXES);
-    c.line(m, m, m + pw, m, 1, AXES);
+    c.line(left, top, left, top + ph, 2, AXES);
+    c.line(left, top + ph, left + pw, top + ph, 2, AXES);
+    c.line(left + pw, top, left + pw, top + ph, 1, AXES);
+    c.line(left, top, left + pw, top, 1, AXES);
+    c.text(left as i64, 12, title, 2, AXES);
+    let name = "recall";
+    let x = (left + pw / 2.0) as i64 - canvas::text_width(name, 1) / 2;
+    c.text(x, h as i64 - 22, name, 1, AXES);
+    c.text(8, top as i64 - 14, "precision", 1, AXES);
+    // The legend sits in the lower left, which a useful detector's curves leave empty.
+    let widest = curves
+        .iter()
+        .map(|k| canvas::text_width(k.label, 1))
+        .max()
+        .unwrap_or(0);
+    let (lx, ly) = (
+        left as i64 + 14,
+        (top + ph) as i64 - 14 - 14 * curves.len() as i64,
+    );
+    if !curves.is_empty() {
+        c.fill_rect(
+            lx - 6,
+            ly - 6,
+            lx + 34 + widest + 6,
+            ly + 14 * curves.len() as i64,
+            WHITE,
+        );
+    }
+    for (i, k) in curves.iter().enumerate() {
+        let y = ly + 14 * i as i64;
+        c.line(
+            lx as f64,
+            y as f64 + 3.5,
+            lx as f64 + 24.0,
+            y as f64 + 3.5,
+            3,
+            k.color,
+        );
+        c.text(lx + 34, y, k.label, 1, AXES);
+    }
     c.save_png(path)
 }
 
 /// Draws a `rows x cols` map (panels a and b of Fig. 1): cell `k` gets `ramp((values[k] - lo) / (hi - lo))`,
-/// reversed when `hi < lo`, black where `mask[k] == 0`; each cell is `sx x sy` pixels.
+/// reversed when `hi < lo`, black where `mask[k] == 0`; each cell is `sx x sy` pixels; `caption` (if not empty)
+/// in white on black at the top left.
 #[allow(clippy::too_many_arguments)]
 pub fn map_png(
     path: &Path,
+    caption: &str,
     rows: usize,
     cols: usize,
     values: &[f32],
@@ -120,6 +180,9 @@ pub fn map_png(
             let (x, y) = ((q * sx) as i64, (r * sy) as i64);
             c.fill_rect(x, y, x + sx as i64, y + sy as i64, color);
         }
+    }
+    if !caption.is_empty() {
+        c.label(6, 6, caption, 1, WHITE, [0, 0, 0]);
     }
     c.save_png(path)
 }
@@ -177,10 +240,11 @@ pub struct BoxLayer<'a> {
     pub thick: u32,
 }
 
-/// Draws a bird's-eye view (panels c and d of Fig. 1): a 10 m grid, the points `(x, y)`, then each layer in
-/// order (later layers on top).
+/// Draws a bird's-eye view (panels c and d of Fig. 1): a 10 m grid with its forward distances, the points
+/// `(x, y)`, then each layer in order (later layers on top), and `caption` (if not empty) at the top left.
 pub fn bev_png(
     path: &Path,
+    caption: &str,
     view: &BevView,
     points: &[[f64; 2]],
     layers: &[BoxLayer<'_>],
@@ -190,9 +254,11 @@ pub fn bev_png(
     let grid = |a: f64, b: f64| {
         ((a / 10.0).ceil() as i64..=(b / 10.0).floor() as i64).map(|k| k as f64 * 10.0)
     };
+    let mut ticks = Vec::new();
     for gx in grid(view.x_range[0], view.x_range[1]) {
         let (_, y) = view.to_px(gx, 0.0);
         c.line(0.0, y, w as f64, y, 1, GRID);
+        ticks.push((gx, y));
     }
     for gy in grid(view.y_range[0], view.y_range[1]) {
         let (x, _) = view.to_px(0.0, gy);
@@ -218,6 +284,12 @@ pub fn bev_png(
             let (x1, y1) = view.to_px(front[0], front[1]);
             c.line(x0, y0, x1, y1, layer.thick, layer.color);
         }
+    }
+    for (gx, y) in ticks {
+        c.text(4, y as i64 - 10, &format!("{gx:.0} m"), 1, TICKS);
+    }
+    if !caption.is_empty() {
+        c.label(8, 8, caption, 1, AXES, WHITE);
     }
     // The sensor.
     let (sx, sy) = view.to_px(0.0, 0.0);
@@ -259,12 +331,20 @@ mod tests {
     fn pr_curve_puts_a_flat_curve_where_it_belongs() {
         let path = tmp("pr.png");
         let half = [0.5; N_SAMPLE_PTS];
-        pr_curve_png(&path, &[(&half, MODERATE)]).unwrap();
+        let curve = |precision| PrCurve {
+            precision,
+            color: MODERATE,
+            label: "Moderate",
+        };
+        pr_curve_png(&path, "Car BEV AP", &[curve(&half)]).unwrap();
         let img = decode(&path);
-        // y of precision 0.5: 40 + 0.5 * 380 = 230; x of recall 0.5: 40 + 0.5 * 560 = 320.
-        assert_eq!(pixel(&img, 320, 230), MODERATE);
-        assert_ne!(pixel(&img, 320, 200), MODERATE);
-        assert!(pr_curve_png(&path, &[(&half[..40], EASY)]).is_err());
+        // y of precision 0.5: 44 + 0.5 * 384 = 236; x of recall 0.5: 56 + 0.5 * 560 = 336.
+        assert_eq!(pixel(&img, 336, 236), MODERATE);
+        assert_ne!(pixel(&img, 336, 206), MODERATE);
+        // The title's row and the legend's swatch (lower left: x 70..94, y 428 - 28 + 3.5) are drawn.
+        assert!((56..400).any(|x| pixel(&img, x, 20) == AXES));
+        assert_eq!(pixel(&img, 80, 404), MODERATE);
+        assert!(pr_curve_png(&path, "", &[curve(&half[..40])]).is_err());
     }
 
     #[test]
@@ -272,13 +352,13 @@ mod tests {
         let path = tmp("map.png");
         let values = [0.0, 1.0, 0.5, 0.25, 0.0, 0.0];
         let mask = [1.0, 1.0, 1.0, 1.0, 0.0, 1.0];
-        map_png(&path, 2, 3, &values, &mask, 0.0, 1.0, (2, 3)).unwrap();
+        map_png(&path, "", 2, 3, &values, &mask, 0.0, 1.0, (2, 3)).unwrap();
         let img = decode(&path);
         assert_eq!((img.0, img.1), (6, 6));
         assert_eq!(pixel(&img, 0, 0), ramp(0.0));
         assert_eq!(pixel(&img, 3, 2), ramp(1.0));
         assert_eq!(pixel(&img, 2, 4), [0, 0, 0]); // masked cell (row 1, col 1)
-        assert!(map_png(&path, 2, 3, &values[..5], &mask, 0.0, 1.0, (1, 1)).is_err());
+        assert!(map_png(&path, "", 2, 3, &values[..5], &mask, 0.0, 1.0, (1, 1)).is_err());
     }
 
     #[test]
@@ -289,6 +369,7 @@ mod tests {
         let car = [Box3::new(Vector3::new(20.0, 5.0, -0.8), 4.0, 2.0, 1.5, 0.0)];
         bev_png(
             &path,
+            "",
             &view,
             &[[30.0, -10.0]],
             &[BoxLayer {

@@ -191,18 +191,41 @@ impl Report {
     /// Writes one precision-recall PNG per metric and minimum overlap, `pr_{metric}_{overlap}.png` (for example
     /// `pr_bev_0.7.png`), Easy / Moderate / Hard in the colours of [`crate::plot`]; returns the paths.
     pub fn write_pr_curves(&self, dir: &Path) -> Result<Vec<std::path::PathBuf>, EvalError> {
-        use crate::plot::{EASY, HARD, MODERATE, pr_curve_png};
+        use crate::plot::{EASY, HARD, MODERATE, PrCurve, pr_curve_png};
         let mut out = Vec::new();
         for m in &self.results {
             let path = dir.join(format!("pr_{}_{:.1}.png", m.metric.name(), m.min_overlap));
-            let colors = [EASY, MODERATE, HARD];
-            let curves: Vec<(&[f64], crate::plot::Rgb)> = m
+            let title = format!(
+                "{} {} AP, IoU {:.1}, {} frames",
+                self.class,
+                m.metric.name().to_uppercase(),
+                m.min_overlap,
+                self.frames
+            );
+            let labels: Vec<String> = m
                 .difficulties
                 .iter()
-                .zip(colors)
-                .map(|(d, c)| (d.precision.as_slice(), c))
+                .map(|d| {
+                    let name = d.difficulty.name();
+                    let name = format!("{}{}", name[..1].to_uppercase(), &name[1..]);
+                    format!(
+                        "{name:<9} AP11 {:5.1}  AP40 {:5.1}  {} cars",
+                        d.ap11, d.ap40, d.gt_count
+                    )
+                })
                 .collect();
-            pr_curve_png(&path, &curves)?;
+            let curves: Vec<PrCurve<'_>> = m
+                .difficulties
+                .iter()
+                .zip([EASY, MODERATE, HARD])
+                .zip(&labels)
+                .map(|((d, color), label)| PrCurve {
+                    precision: d.precision.as_slice(),
+                    color,
+                    label,
+                })
+                .collect();
+            pr_curve_png(&path, &title, &curves)?;
             out.push(path);
         }
         Ok(out)

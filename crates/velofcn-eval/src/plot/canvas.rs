@@ -1,6 +1,8 @@
-//! A small RGB raster with the few drawing operations the plots need, written as PNG.
+//! A small RGB raster with the few drawing operations the plots need (lines, rectangles, 8 x 8 bitmap text),
+//! written as PNG.
 
 use crate::EvalError;
+use font8x8::UnicodeFonts;
 use std::path::Path;
 
 /// An RGB colour.
@@ -88,6 +90,39 @@ impl Canvas {
         }
     }
 
+    /// Writes `text` with its top-left corner at (x, y), each glyph of the 8 x 8 font (font8x8's ASCII set) drawn
+    /// `scale` pixels per dot and 8 `scale` pixels apart; characters outside the set are blanks. Returns the
+    /// width written, pixels.
+    pub fn text(&mut self, x: i64, y: i64, text: &str, scale: u32, c: Rgb) -> i64 {
+        let s = i64::from(scale.max(1));
+        let mut cx = x;
+        for ch in text.chars() {
+            if let Some(rows) = font8x8::BASIC_FONTS.get(ch) {
+                for (r, bits) in rows.iter().enumerate() {
+                    for b in 0..8 {
+                        if bits & (1 << b) != 0 {
+                            let (px, py) = (cx + b * s, y + r as i64 * s);
+                            self.fill_rect(px, py, px + s, py + s, c);
+                        }
+                    }
+                }
+            }
+            cx += 8 * s;
+        }
+        cx - x
+    }
+
+    /// [`Canvas::text`] on a filled box `pad` pixels wider on each side, so that it reads over a picture.
+    pub fn label(&mut self, x: i64, y: i64, text: &str, scale: u32, fg: Rgb, bg: Rgb) {
+        let (w, h, pad) = (
+            text_width(text, scale),
+            8 * i64::from(scale.max(1)),
+            i64::from(scale.max(1)) * 2,
+        );
+        self.fill_rect(x - pad, y - pad, x + w + pad, y + h + pad, bg);
+        self.text(x, y, text, scale, fg);
+    }
+
     /// Writes the canvas as an 8-bit RGB PNG.
     pub fn save_png(&self, path: &Path) -> Result<(), EvalError> {
         let file = std::fs::File::create(path).map_err(|e| EvalError::io(path, e))?;
@@ -103,6 +138,11 @@ impl Canvas {
         writer.write_image_data(&self.px).map_err(png_err)?;
         writer.finish().map_err(png_err)
     }
+}
+
+/// The width [`Canvas::text`] gives `text`, pixels.
+pub fn text_width(text: &str, scale: u32) -> i64 {
+    text.chars().count() as i64 * 8 * i64::from(scale.max(1))
 }
 
 /// A perceptually ordered colour ramp (dark blue, purple, orange, yellow; like "plasma") for `t` in [0, 1].
@@ -147,6 +187,24 @@ mod tests {
         c.line(-1e12, -1e12, -1e11, -1e12, 3, [9, 9, 9]);
         c.line(f64::NAN, 0.0, 1.0, 1.0, 1, [9, 9, 9]);
         assert_eq!(c.get(0, 0), Some([255, 0, 0]));
+    }
+
+    /// "1" of the 8 x 8 font: its dots land where the glyph's bits say, scaled, and nothing else is drawn.
+    #[test]
+    fn text_draws_the_glyph_bits() {
+        let glyph = font8x8::BASIC_FONTS.get('1').unwrap();
+        let mut c = Canvas::new(40, 20, [0, 0, 0]);
+        assert_eq!(c.text(3, 2, "1 ", 2, [255, 255, 255]), 32);
+        for y in 0..20 {
+            for x in 0..40 {
+                let on = (3..19).contains(&x)
+                    && (2..18).contains(&y)
+                    && glyph[(y - 2) / 2] & (1 << ((x - 3) / 2)) != 0;
+                let want = if on { [255, 255, 255] } else { [0, 0, 0] };
+                assert_eq!(c.get(x, y), Some(want), "({x}, {y})");
+            }
+        }
+        assert_eq!(text_width("1 ", 2), 32);
     }
 
     #[test]

@@ -41,6 +41,7 @@ pub fn write_fig1(dir: &Path, prefix: &str, fig: &Fig1<'_>) -> Result<[PathBuf; 
         .map(|s| dir.join(format!("{prefix}_{s}.png")));
     map_png(
         &paths[0],
+        &format!("(a) point map, d channel: near bright, {DEPTH_FAR_M:.0} m and beyond dark"),
         rows,
         cols,
         fig.map.plane(Plane::D),
@@ -51,6 +52,7 @@ pub fn write_fig1(dir: &Path, prefix: &str, fig: &Fig1<'_>) -> Result<[PathBuf; 
     )?;
     map_png(
         &paths[1],
+        "(b) vehicle confidence: 0 dark blue, 1 yellow",
         rows,
         cols,
         fig.objectness,
@@ -82,13 +84,16 @@ pub fn write_fig1(dir: &Path, prefix: &str, fig: &Fig1<'_>) -> Result<[PathBuf; 
         color: CANDIDATE,
         thick: 1,
     };
-    bev_png(&paths[2], &view, &points, &[cand, gt[0], gt[1]])?;
+    let truth = "ground truth green (Car), olive (Van, Truck)";
+    let caption = format!("(c) {} candidate boxes red; {truth}", fig.candidates.len());
+    bev_png(&paths[2], &caption, &view, &points, &[cand, gt[0], gt[1]])?;
     let det = BoxLayer {
         boxes: fig.detections,
         color: DETECTION,
         thick: 3,
     };
-    bev_png(&paths[3], &view, &points, &[det, gt[0], gt[1]])?;
+    let caption = format!("(d) {} boxes after NMS blue; {truth}", fig.detections.len());
+    bev_png(&paths[3], &caption, &view, &points, &[det, gt[0], gt[1]])?;
     Ok(paths)
 }
 
