@@ -27,7 +27,8 @@ pub struct Detection {
     pub height: f32,
     /// Heading about z.
     pub yaw: f32,
-    /// Confidence (objectness of the picked cell, or the NMS score).
+    /// Confidence that ranks the detections: the paper's NMS count, or the score of the `[detect.rank]` table (see
+    /// `velofcn_detect::RankConfig`); higher is surer. Comparable within one configuration only.
     pub score: f32,
     /// Number of candidate boxes that supported this one in NMS.
     pub support: u32,
