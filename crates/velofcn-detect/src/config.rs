@@ -162,6 +162,11 @@ impl DetectConfig {
         }
     }
 
+    /// Whether the stage needs the scan's points after the NMS: for the point fit or the purity ranking.
+    pub(crate) fn gathers_points(&self) -> bool {
+        self.fit.enabled || self.rank.needs_purity()
+    }
+
     /// Checks every field's range.
     pub fn validate(&self) -> Result<()> {
         if !self.objectness_threshold.is_finite() {

@@ -121,7 +121,7 @@ impl Detector {
         self.collect_candidates(point_map, n, cols, objectness, boxes);
         self.nms();
         let before = self.detections.len();
-        if self.config.fit.enabled || self.config.rank.needs_purity() {
+        if self.config.gathers_points() {
             self.fitter.index();
         }
         if self.config.fit.enabled {
@@ -193,7 +193,7 @@ impl Detector {
         );
         let (bg, fg) = obj.split_at(n);
         let thr = self.config.objectness_threshold;
-        let gather = self.config.fit.enabled || self.config.rank.needs_purity();
+        let gather = self.config.gathers_points();
         for k in 0..n {
             if mask[k] == 0.0 {
                 continue;

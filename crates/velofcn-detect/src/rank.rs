@@ -214,25 +214,24 @@ mod tests {
 
     #[test]
     fn out_of_range_settings_are_named() {
-        let bad = RankConfig {
-            purity_exp: -1.0,
-            ..Default::default()
-        };
-        assert!(
-            bad.validate()
-                .unwrap_err()
-                .to_string()
-                .contains("rank.purity_exp")
-        );
-        let bad = RankConfig {
-            max_bev_iou: 1.5,
-            ..Default::default()
-        };
-        assert!(
-            bad.validate()
-                .unwrap_err()
-                .to_string()
-                .contains("rank.max_bev_iou")
-        );
+        let cases = [
+            (
+                RankConfig {
+                    purity_exp: -1.0,
+                    ..Default::default()
+                },
+                "rank.purity_exp",
+            ),
+            (
+                RankConfig {
+                    max_bev_iou: 1.5,
+                    ..Default::default()
+                },
+                "rank.max_bev_iou",
+            ),
+        ];
+        for (bad, field) in cases {
+            assert!(bad.validate().unwrap_err().to_string().contains(field));
+        }
     }
 }

@@ -54,7 +54,7 @@ pub struct PrCurve<'a> {
     pub precision: &'a [f64],
     /// Its colour.
     pub color: Rgb,
-    /// Its line in the legend (for example `"Moderate AP40 75.0, 1739 cars"`).
+    /// Its line in the legend (for example `"Moderate  AP11  75.4  AP40  75.0  1739 cars"`).
     pub label: &'a str,
 }
 

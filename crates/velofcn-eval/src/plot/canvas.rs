@@ -109,10 +109,11 @@ impl Canvas {
             }
             cx += 8 * s;
         }
-        cx - x
+        text_width(text, scale)
     }
 
-    /// [`Canvas::text`] on a filled box `pad` pixels wider on each side, so that it reads over a picture.
+    /// [`Canvas::text`] on a box of `bg`, 2 `scale` pixels wider than the text on each side, so that it reads
+    /// over a picture.
     pub fn label(&mut self, x: i64, y: i64, text: &str, scale: u32, fg: Rgb, bg: Rgb) {
         let (w, h, pad) = (
             text_width(text, scale),
