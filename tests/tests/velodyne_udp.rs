@@ -14,8 +14,8 @@ use velofcn_tests::*;
 use velofcn_velodyne::net::{Link, udp_datagram};
 use velofcn_velodyne::{Calibration, DATA_PORT, Pace, PcapSource, ScanSource};
 
-const PCAP: &str = "../shared/data/velodyne/pcap/mrpt_sample_velodyne_vlp16_gps.pcap";
-const CALIB: &str = "../shared/data/velodyne/calibration/rosdrivers_VLP16db.yaml";
+const PCAP: &str = "crates/velofcn-velodyne/fixtures/pcap/mrpt_sample_velodyne_vlp16_gps.pcap";
+const CALIB: &str = "crates/velofcn-velodyne/fixtures/calibration/rosdrivers_VLP16db.yaml";
 
 /// Filled cells of each full turn of the capture, decoded from the file and projected here.
 fn reference_filled(projector: &Projector) -> Vec<usize> {
@@ -75,10 +75,6 @@ fn udp_bound(port: u16) -> bool {
 
 #[test]
 fn a_vlp16_capture_over_loopback_udp_becomes_point_maps() {
-    if !root().join(PCAP).exists() || !root().join(CALIB).exists() {
-        eprintln!("../shared/data/velodyne not found: skipped");
-        return;
-    }
     let _serial = serial();
     let config = PipelineConfig::load(&root().join("config/pipeline.toml")).unwrap();
     let projector = Projector::new(config.projection).unwrap();

@@ -10,7 +10,7 @@ use velofcn_velodyne::{Calibration, Decoder, DecoderConfig, ideal, net};
 
 fn data(rel: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../../shared/data/velodyne")
+        .join("fixtures")
         .join(rel)
 }
 

@@ -275,7 +275,7 @@ pub(crate) mod tests {
 
     pub(crate) fn data(rel: &str) -> std::path::PathBuf {
         Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("../../../shared/data/velodyne")
+            .join("fixtures")
             .join(rel)
     }
 

@@ -10,7 +10,7 @@ fn calibrations() -> &'static [Calibration; 3] {
     static C: std::sync::OnceLock<[Calibration; 3]> = std::sync::OnceLock::new();
     C.get_or_init(|| {
         let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("../../../../shared/data/velodyne/calibration");
+            .join("../fixtures/calibration");
         [
             "rosdrivers_64e_s2.1-sztaki.yaml",
             "rosdrivers_32db.yaml",

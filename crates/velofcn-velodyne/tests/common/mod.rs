@@ -8,7 +8,7 @@ use velofcn_velodyne::{Calibration, DecoderConfig, Pace, PcapSource, Scan, ScanS
 
 pub fn data(rel: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../../shared/data/velodyne")
+        .join("fixtures")
         .join(rel)
 }
 
