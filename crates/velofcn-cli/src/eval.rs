@@ -1,4 +1,5 @@
-//! `velofcn eval`: KITTI-style Car AP/AOS of a model (or of an existing results folder) on a KITTI tree.
+//! `velofcn eval`: KITTI-style Car AP/AOS, and an all-points AP, of a model (or of an existing results folder) on a
+//! KITTI tree.
 
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
@@ -8,23 +9,37 @@ use clap::ValueEnum;
 use indicatif::{ProgressBar, ProgressStyle};
 use velofcn_detect::{DetectConfig, Detector, PointFitConfig, Refine};
 use velofcn_eval::plot::{Fig1, write_fig1};
-use velofcn_eval::{Object, evaluate, parse_object_line, read_objects, result_label};
+use velofcn_eval::{
+    Object, RunNames, evaluate, file_safe, parse_object_line, read_objects, result_label,
+};
 use velofcn_fcn::{Fcn, InferenceContext, Par};
 use velofcn_geom::{Box3, PLANES, PointMapRef, Projector, ProjectorConfig};
 use velofcn_kitti::{Dataset, KITTI_IMAGE_SIZE, ObjectType};
 
 /// Evaluate Car detections the way the KITTI object devkit does: AP/AOS in image space, bird's-eye view and 3D,
-/// Easy/Moderate/Hard, 11- and 40-point AP, at IoU 0.7 and 0.5.
+/// Easy/Moderate/Hard, 11- and 40-point AP, at IoU 0.7 and 0.5; beside them an all-points AP (every detection,
+/// no sampled thresholds: the devkit's AP_R40 on N < 40 cars cannot exceed (N - 1) / 40) with its recall, true
+/// and false positives and false positives a frame.
 ///
-/// With `--model`, runs the network and the detector on every frame and writes `OUT/data/NNNNNN.txt` (16-column
-/// devkit result lines, the 2D box from the projected 3D box), then evaluates those files. With `--results`,
-/// evaluates an existing results folder against `DATA/label_2` (to compare with the official devkit or any
-/// other evaluator on the same files). Writes `OUT/metrics.json`, `OUT/pr_{metric}_{iou}.png` and, for each
-/// `--figure-frame`, the four panels of Fig. 1 as `OUT/fig1_ID_{a,b,c,d}_*.png`.
+/// With `--model`, runs the network and a detection stage on every frame: by default the pipeline's, the
+/// `[detect]` table of `config/pipeline.toml` (relative to the current folder) or of `--pipeline-config`; with
+/// `--paper-nms`, the paper's ("Testing Phase": candidates, count-neighbours NMS, removal of the points inside
+/// each pick, nothing else). It writes the 16-column devkit result lines (the 2D box from the projected 3D box),
+/// then evaluates those files. With `--results`, evaluates an existing results folder against `DATA/label_2` (to
+/// compare with the official devkit or any other evaluator on the same files).
+///
+/// File names carry the data set (`--name`, by default the data folder's, `kitti` for `.../kitti/training`) with
+/// its frame count, and the stage (`-pipeline`, the TOML's name; none for the paper's; `-custom` for the paper's
+/// with flags; `-results`), so runs into one folder do not collide: `OUT/kitti13-metrics-pipeline.json`,
+/// `OUT/kitti13-data-pipeline/NNNNNN.txt`, `OUT/kitti13-pr_{metric}_{iou}-pipeline.png` and, per
+/// `--figure-frame`, the four panels of Fig. 1 as `OUT/kitti-ID-{a_depth,b_objectness}.png` and
+/// `OUT/kitti-ID-{c_candidates,d_detections}-pipeline.png`.
 #[derive(clap::Args, Debug)]
 #[command(
-    after_help = "Examples:\n  velofcn eval --data ../shared/data/kitti --model models/velofcn.safetensors --out eval/kitti \
---figure-frame 000008\n  velofcn eval --data kitti/training --results eval/kitti/data --out eval/recheck"
+    after_help = "Examples (from the repository root):\n  velofcn eval --data ../shared/data/kitti/training \
+--model models/velofcn-sim.safetensors --out eval/kitti --figure-frame 000008\n  velofcn eval --data \
+../shared/data/kitti/training --model models/velofcn-sim.safetensors --out eval/kitti --paper-nms\n  velofcn eval \
+--data ../shared/data/kitti/training --results eval/kitti/kitti13-data-pipeline --out eval/recheck"
 )]
 pub struct Args {
     /// KITTI `training/` tree: `velodyne/`, `calib/`, `label_2/`.
@@ -39,6 +54,10 @@ pub struct Args {
     /// Output folder.
     #[arg(long)]
     pub out: PathBuf,
+    /// The data set's name in the output file names [default: the data folder's name, or its parent's when it
+    /// is `training`].
+    #[arg(long)]
+    pub name: Option<String>,
     /// Frame-id list (one id a line): evaluate only these frames.
     #[arg(long)]
     pub ids: Option<PathBuf>,
@@ -48,28 +67,34 @@ pub struct Args {
     /// Detection confidence written as the 16th column (the devkit ranks by it).
     #[arg(long, value_enum, default_value_t = ScoreArg::Detector)]
     pub score: ScoreArg,
-    /// Vehicle probability a cell needs to become a candidate.
-    #[arg(long, default_value_t = DetectConfig::default().objectness_threshold)]
-    pub objectness_threshold: f32,
-    /// NMS radius delta: L2 distance between two candidates' 24-d corner vectors, metres.
-    #[arg(long, default_value_t = DetectConfig::default().delta)]
-    pub delta: f64,
-    /// How a picked box is made: `none` (the paper: the pick's own corners) or `mean` (the mean of the
-    /// corner vectors of its neighbours within delta; not in the paper).
-    #[arg(long, value_enum, default_value_t = RefineArg::None)]
-    pub refine: RefineArg,
-    /// Also remove, after each pick, the candidates whose own box centre lies inside the picked box, searching
-    /// this many metres around it (0: off, the paper; see `DetectConfig::centre_reach`).
-    #[arg(long, default_value_t = DetectConfig::default().centre_reach)]
-    pub centre_reach: f64,
-    /// Refit each detection's heading, size and sensor-facing faces to the scan's points inside it, with the
-    /// default `[detect.fit]` settings (not in the paper; see `velofcn_detect::PointFitConfig`).
-    #[arg(long)]
-    pub point_fit: bool,
-    /// Take every detection setting from this pipeline TOML's `[detect]` table (e.g. config/pipeline.toml, so
-    /// the figures are the pipeline's) instead of the flags above.
-    #[arg(long, value_name = "TOML", conflicts_with_all = ["objectness_threshold", "delta", "refine", "centre_reach", "point_fit"])]
+    /// The pipeline TOML whose `[detect]` table is the detection stage [default: config/pipeline.toml].
+    #[arg(long, value_name = "TOML", conflicts_with_all = ["paper_nms", "results"])]
     pub pipeline_config: Option<PathBuf>,
+    /// Run the paper's detection stage instead of the pipeline's: the count-neighbours NMS (delta 1 m, at least
+    /// 5 neighbours) with no box-size gate (`min_extent` 0) and no margin around a pick's box (`inside_margin`
+    /// 0); the flags below change it.
+    #[arg(long, conflicts_with = "results")]
+    pub paper_nms: bool,
+    /// With `--paper-nms`: the vehicle probability a cell needs to become a candidate [default: 0.5].
+    #[arg(long, requires = "paper_nms")]
+    pub objectness_threshold: Option<f32>,
+    /// With `--paper-nms`: the NMS radius delta, the L2 distance between two candidates' 24-d corner vectors,
+    /// metres [default: 1].
+    #[arg(long, requires = "paper_nms")]
+    pub delta: Option<f64>,
+    /// With `--paper-nms`: how a picked box is made, `none` (the paper: the pick's own corners) or `mean` (the
+    /// mean of the corner vectors of its neighbours within delta; not in the paper) [default: none].
+    #[arg(long, value_enum, requires = "paper_nms")]
+    pub refine: Option<RefineArg>,
+    /// With `--paper-nms`: also remove, after each pick, the candidates whose own box centre lies inside the
+    /// picked box, searching this many metres around it (0: off, the paper; see `DetectConfig::centre_reach`).
+    #[arg(long, requires = "paper_nms")]
+    pub centre_reach: Option<f64>,
+    /// With `--paper-nms`: refit each detection's heading, size and sensor-facing faces to the scan's points
+    /// inside it, with the default `[detect.fit]` settings (not in the paper; see
+    /// `velofcn_detect::PointFitConfig`).
+    #[arg(long, requires = "paper_nms")]
+    pub point_fit: bool,
     /// Threads for the network's matrix products (1 = sequential).
     #[arg(long, default_value_t = 1)]
     pub threads: usize,
@@ -97,29 +122,124 @@ pub enum ScoreArg {
     Count,
 }
 
+/// The pipeline TOML read when neither `--pipeline-config` nor `--paper-nms` is given.
+const DEFAULT_PIPELINE: &str = "config/pipeline.toml";
+
+/// A detection stage and the suffix of the file names it writes.
+struct Stage {
+    config: DetectConfig,
+    /// For the log: what the stage is.
+    label: String,
+    /// `-pipeline`, `` (the paper's), `-custom`.
+    suffix: String,
+}
+
+/// The paper's detection stage: `DetectConfig::default()` (the count-neighbours NMS, delta 1 m, 5 neighbours,
+/// nothing added) without its two small additions, the `min_extent` gate and the `inside_margin`.
+fn paper_detect() -> DetectConfig {
+    DetectConfig {
+        min_extent: 0.0,
+        inside_margin: 0.0,
+        ..DetectConfig::default()
+    }
+}
+
+fn stage(args: &Args) -> anyhow::Result<Stage> {
+    if args.paper_nms {
+        let paper = paper_detect();
+        let config = DetectConfig {
+            objectness_threshold: args
+                .objectness_threshold
+                .unwrap_or(paper.objectness_threshold),
+            delta: args.delta.unwrap_or(paper.delta),
+            centre_reach: args.centre_reach.unwrap_or(paper.centre_reach),
+            refine: match args.refine {
+                Some(RefineArg::Mean) => Refine::MeanOfNeighbours,
+                Some(RefineArg::None) | None => Refine::None,
+            },
+            fit: PointFitConfig {
+                enabled: args.point_fit,
+                ..paper.fit
+            },
+            ..paper
+        };
+        let (label, suffix) = if config == paper {
+            ("the paper's NMS", "")
+        } else {
+            ("the paper's NMS, changed by flags", "-custom")
+        };
+        return Ok(Stage {
+            config,
+            label: label.into(),
+            suffix: suffix.into(),
+        });
+    }
+    let path = args
+        .pipeline_config
+        .clone()
+        .unwrap_or_else(|| PathBuf::from(DEFAULT_PIPELINE));
+    if !path.is_file() {
+        let here = std::env::current_dir().map_or("?".into(), |d| d.display().to_string());
+        bail!(
+            "{} not found (relative to {here}): `velofcn eval` runs the pipeline's detection stage from its \
+             [detect] table. Run it from the repository root, name the file with --pipeline-config PATH, or \
+             evaluate the paper's stage with --paper-nms",
+            path.display()
+        );
+    }
+    let config = velofcn_config::PipelineConfig::load(&path)?.detect;
+    let stem = path
+        .file_stem()
+        .map_or("pipeline".into(), |s| s.to_string_lossy().into_owned());
+    Ok(Stage {
+        config,
+        label: format!("the pipeline's ([detect] of {})", path.display()),
+        suffix: format!("-{}", file_safe(&stem)),
+    })
+}
+
 /// Runs the command.
 pub fn run(args: Args) -> anyhow::Result<()> {
+    // The stage first: a missing pipeline TOML fails before anything is written.
+    let stage = match args.results {
+        Some(_) => None,
+        None => Some(stage(&args)?),
+    };
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
-    let frames = match &args.results {
-        Some(dir) => {
+    let name = match &args.name {
+        Some(n) => file_safe(n),
+        None => RunNames::data_name(&args.data),
+    };
+    let (frames, suffix) = match stage {
+        Some(stage) => {
+            eprintln!("detection stage: {}", stage.label);
+            (run_model(&args, &stage, &name)?, stage.suffix)
+        }
+        None => {
+            let dir = args
+                .results
+                .as_ref()
+                .context("--model or --results is needed")?;
             if !args.figure_frames.is_empty() {
                 bail!("--figure-frame needs --model (the panels show the network's maps)");
             }
-            load_results(&args, dir)?
+            (load_results(&args, dir)?, "-results".to_string())
         }
-        None => run_model(&args)?,
     };
+    let names = RunNames::new(&name, frames.len(), &suffix);
     let report = evaluate(&frames);
-    let json = args.out.join("metrics.json");
+    let json = args.out.join(names.metrics());
     report.write_json(&json)?;
-    let pngs = report.write_pr_curves(&args.out)?;
+    let pngs = report.write_pr_curves(&args.out, &names.pr_prefix(), &names.stage)?;
     print!("{}", report.table());
     eprintln!(
-        "wrote {} and {} PR curves (Easy green, Moderate blue, Hard red) to {}",
+        "wrote {} and {} PR curves ({}, Easy green, Moderate blue, Hard red)",
         json.display(),
         pngs.len(),
-        args.out.display()
+        args.out
+            .join(format!("{}pr_*{}.png", names.pr_prefix(), names.stage))
+            .display()
     );
     Ok(())
 }
@@ -173,7 +293,11 @@ fn load_results(args: &Args, dir: &Path) -> anyhow::Result<Vec<(Vec<Object>, Vec
     Ok(frames)
 }
 
-fn run_model(args: &Args) -> anyhow::Result<Vec<(Vec<Object>, Vec<Object>)>> {
+fn run_model(
+    args: &Args,
+    stage: &Stage,
+    name: &str,
+) -> anyhow::Result<Vec<(Vec<Object>, Vec<Object>)>> {
     let model = args
         .model
         .as_ref()
@@ -196,31 +320,16 @@ fn run_model(args: &Args) -> anyhow::Result<Vec<(Vec<Object>, Vec<Object>)>> {
     let projector = Projector::new(ProjectorConfig::default())?;
     let (rows, cols) = (projector.rows(), projector.cols());
     let mut ctx = InferenceContext::new(fcn.config(), 1, rows, cols)?;
-    let detect = match &args.pipeline_config {
-        Some(path) => velofcn_service::PipelineConfig::load(path)?.detect,
-        None => DetectConfig {
-            objectness_threshold: args.objectness_threshold,
-            delta: args.delta,
-            centre_reach: args.centre_reach,
-            refine: match args.refine {
-                RefineArg::None => Refine::None,
-                RefineArg::Mean => Refine::MeanOfNeighbours,
-            },
-            fit: PointFitConfig {
-                enabled: args.point_fit,
-                ..PointFitConfig::default()
-            },
-            ..DetectConfig::default()
-        },
-    };
-    let mut detector = Detector::new(detect)?;
+    let mut detector = Detector::new(stage.config)?;
     let par = if args.threads > 1 {
         Par::rayon(args.threads)
     } else {
         Par::Seq
     };
-    let data_dir = args.out.join("data");
-    std::fs::create_dir_all(&data_dir)?;
+    let names = RunNames::new(name, dataset.len(), &stage.suffix);
+    let data_dir = args.out.join(names.results_dir());
+    std::fs::create_dir_all(&data_dir)
+        .with_context(|| format!("creating {}", data_dir.display()))?;
     let mut map = vec![0.0f32; projector.map_len()];
     let n = rows * cols;
     let bar = progress(dataset.len());
@@ -230,7 +339,11 @@ fn run_model(args: &Args) -> anyhow::Result<Vec<(Vec<Object>, Vec<Object>)>> {
         let frame = dataset.frame(id)?;
         projector.project_into(&frame.points, &mut map)?;
         let out = ctx.forward(&fcn, &map[..2 * n], par)?;
-        detector.detect(&map, rows, cols, out.objectness, out.boxes)?;
+        detector.detect(
+            PointMapRef::new(rows, cols, &map)?,
+            out.objectness,
+            out.boxes,
+        )?;
         let dets = detector.detections();
         // Result lines, then the evaluator reads exactly what the files say (two decimals), like the devkit.
         let mut text = String::new();
@@ -273,15 +386,14 @@ fn run_model(args: &Args) -> anyhow::Result<Vec<(Vec<Object>, Vec<Object>)>> {
                 gt_cars: &gt_cars,
                 gt_other: &gt_other,
             };
-            let paths = write_fig1(&args.out, &format!("fig1_{id}"), &fig)?;
+            let prefix = names.figure_prefix(id);
+            let paths = write_fig1(&args.out, &prefix, &names.stage, &fig)?;
             bar.println(format!(
                 "frame {id}: {} candidates, {} detections, {} ground-truth cars; panels {}",
                 cand.len(),
                 det_boxes.len(),
                 gt_cars.len(),
-                paths[0]
-                    .with_file_name(format!("fig1_{id}_*.png"))
-                    .display()
+                paths[0].with_file_name(format!("{prefix}-*.png")).display()
             ));
         }
         frames.push((frame.labels.iter().map(Object::from).collect(), det_objects));
@@ -289,5 +401,59 @@ fn run_model(args: &Args) -> anyhow::Result<Vec<(Vec<Object>, Vec<Object>)>> {
         bar.inc(1);
     }
     bar.finish();
+    eprintln!("wrote the result files to {}", data_dir.display());
     Ok(frames)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        args: Args,
+    }
+
+    fn parse(extra: &[&str]) -> Result<Args, clap::Error> {
+        let base = ["eval", "--data", "d/training", "--model", "m", "--out", "o"];
+        Cli::try_parse_from(base.iter().chain(extra)).map(|c| c.args)
+    }
+
+    #[test]
+    fn the_paper_stage_is_the_paper_and_flags_need_it() {
+        let paper = paper_detect();
+        assert_eq!(
+            (paper.min_extent, paper.inside_margin, paper.centre_reach),
+            (0.0, 0.0, 0.0)
+        );
+        assert_eq!(
+            (paper.delta, paper.min_score, paper.refine),
+            (1.0, 5, Refine::None)
+        );
+        assert!(!paper.fit.enabled && !paper.size_gate.enabled && paper.rank.is_paper());
+        let s = stage(&parse(&["--paper-nms"]).unwrap()).unwrap();
+        assert_eq!((s.config, s.suffix.as_str()), (paper, ""));
+        let s = stage(&parse(&["--paper-nms", "--centre-reach", "3"]).unwrap()).unwrap();
+        assert_eq!((s.config.centre_reach, s.suffix.as_str()), (3.0, "-custom"));
+        assert!(parse(&["--centre-reach", "3"]).is_err());
+        assert!(parse(&["--paper-nms", "--pipeline-config", "p.toml"]).is_err());
+    }
+
+    #[test]
+    fn the_default_stage_is_the_pipelines_and_a_missing_toml_is_named() {
+        // cargo runs tests in the crate's folder: the default relative path is not there.
+        let err = stage(&parse(&[]).unwrap()).err().unwrap().to_string();
+        assert!(
+            err.contains("config/pipeline.toml not found") && err.contains("--paper-nms"),
+            "{err}"
+        );
+        let toml = concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/pipeline.toml");
+        let s = stage(&parse(&["--pipeline-config", toml]).unwrap()).unwrap();
+        assert_eq!(
+            (s.config, s.suffix.as_str()),
+            (DetectConfig::pipeline(), "-pipeline")
+        );
+    }
 }

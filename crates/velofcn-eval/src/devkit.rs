@@ -68,14 +68,14 @@ type DetFlag = i8;
 
 /// One frame after `cleanData`, with every overlap the statistics need computed once.
 pub(crate) struct CleanFrame {
-    ignored_gt: Vec<GtFlag>,
-    ignored_det: Vec<DetFlag>,
+    pub(crate) ignored_gt: Vec<GtFlag>,
+    pub(crate) ignored_det: Vec<DetFlag>,
     /// `iou[i * n_det + j]`: ground truth `i` against detection `j` (union criterion).
-    iou: Vec<f64>,
+    pub(crate) iou: Vec<f64>,
     /// `dc_overlap[k * n_det + j]`: DontCare area `k` against detection `j` (detection criterion).
-    dc_overlap: Vec<f64>,
-    n_dc: usize,
-    scores: Vec<f64>,
+    pub(crate) dc_overlap: Vec<f64>,
+    pub(crate) n_dc: usize,
+    pub(crate) scores: Vec<f64>,
     gt_alpha: Vec<f64>,
     det_alpha: Vec<f64>,
 }
@@ -320,19 +320,41 @@ pub fn eval_class(
     min_overlap: f64,
     compute_aos: bool,
 ) -> ClassCurve {
+    let (clean, n_gt) = clean_frames(frames, metric, difficulty);
+    eval_clean(&clean, n_gt, min_overlap, compute_aos)
+}
+
+/// `cleanData` on every frame for one metric and difficulty; returns the frames and the counted ground truth.
+/// The result serves every minimum overlap, and both the devkit's AP and [`crate::all_points`].
+pub(crate) fn clean_frames(
+    frames: &[(Vec<Object>, Vec<Object>)],
+    metric: Metric,
+    difficulty: Difficulty,
+) -> (Vec<CleanFrame>, usize) {
     let mut n_gt = 0;
+    let clean = frames
+        .iter()
+        .map(|(gt, det)| clean_data(gt, det, difficulty, metric, &mut n_gt))
+        .collect();
+    (clean, n_gt)
+}
+
+/// [`eval_class`] on frames already cleaned by [`clean_frames`].
+pub(crate) fn eval_clean(
+    clean: &[CleanFrame],
+    n_gt: usize,
+    min_overlap: f64,
+    compute_aos: bool,
+) -> ClassCurve {
     let mut v = Vec::new();
-    let mut clean = Vec::with_capacity(frames.len());
     let mut n_det = 0;
-    for (gt, det) in frames {
-        let f = clean_data(gt, det, difficulty, metric, &mut n_gt);
+    for f in clean {
         n_det += f.ignored_det.iter().filter(|&&x| x == 0).count();
-        v.extend(compute_statistics(&f, min_overlap, false, false, 0.0).v);
-        clean.push(f);
+        v.extend(compute_statistics(f, min_overlap, false, false, 0.0).v);
     }
     let thresholds = get_thresholds(&mut v, n_gt as f64);
     let mut pr = vec![PrData::default(); thresholds.len()];
-    for f in &clean {
+    for f in clean {
         for (p, &t) in pr.iter_mut().zip(&thresholds) {
             let tmp = compute_statistics(f, min_overlap, true, compute_aos, t);
             p.tp += tmp.tp;
@@ -359,7 +381,7 @@ pub fn eval_class(
     let (tp, fp, fn_) = if pr.is_empty() {
         // No true positive at all: every counted ground truth is missed, every valid detection is false.
         let mut tot = PrData::default();
-        for f in &clean {
+        for f in clean {
             let s = compute_statistics(f, min_overlap, true, false, f64::NEG_INFINITY);
             tot.fp += s.fp;
             tot.fn_ += s.fn_;

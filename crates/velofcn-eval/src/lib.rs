@@ -5,8 +5,13 @@
 //!   The rules are a port of the official KITTI object devkit (`cpp/evaluate_object.cpp`), quirks included (see
 //!   [`devkit`]), so our numbers equal the devkit's on the same files. The [`Report`] carries the ground-truth
 //!   and detection counts beside each AP: on a small set AP can only move in steps of the ground-truth count.
+//! - [`all_points`]: an all-points AP for small sets, beside the devkit's in every [`DifficultyResult`]: the
+//!   devkit's ignore rules, greedy matching by score and R40 interpolation of the whole precision-recall curve,
+//!   with no sampled score thresholds (the devkit's AP_R40 on N < 40 cars cannot exceed (N - 1) / 40).
 //! - [`Object`]: one label line as the devkit reads it; [`read_objects`] parses label and result files the way
 //!   the devkit's `fscanf` loop does.
+//! - [`RunNames`]: the file names of a run (metrics, result files, PR curves, Fig. 1 panels), carrying the data
+//!   set, its frame count and the detection stage.
 //! - [`plot`]: the precision-recall curve and the four panels of Fig. 1 as PNG, with titles and legends.
 //!
 //! ```
@@ -25,16 +30,20 @@
 //! ```
 #![warn(missing_docs)]
 
+pub mod allpoints;
 pub mod devkit;
 mod kitti;
+mod names;
 mod object;
 mod overlap;
 pub mod plot;
 mod read;
 mod report;
 
+pub use allpoints::{AllPoints, all_points, interpolated_precision};
 pub use devkit::{Difficulty, N_SAMPLE_PTS, average_precision, get_thresholds};
 pub use kitti::result_label;
+pub use names::{RunNames, file_safe};
 pub use object::{Kind, Object};
 pub use overlap::{Criterion, Metric, image_overlap, overlap};
 pub use read::{parse_object_line, read_objects};

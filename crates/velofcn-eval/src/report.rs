@@ -1,6 +1,9 @@
 //! The whole Car evaluation: every metric, difficulty and overlap threshold, as `metrics.json` and a table.
 
-use crate::devkit::{ClassCurve, Difficulty, N_SAMPLE_PTS, average_precision, eval_class};
+use crate::allpoints::{AllPoints, all_points_clean};
+use crate::devkit::{
+    ClassCurve, Difficulty, N_SAMPLE_PTS, average_precision, clean_frames, eval_clean,
+};
 use crate::overlap::Metric;
 use crate::{EvalError, Object};
 use serde::{Deserialize, Serialize};
@@ -42,10 +45,14 @@ pub struct DifficultyResult {
     pub thresholds: Vec<f64>,
     /// True recall at each threshold.
     pub recall: Vec<f64>,
+    /// The all-points AP with its recall, true and false positives (every detection, greedy matching by
+    /// score; not capped on small sets; see [`crate::allpoints`]).
+    #[serde(default)]
+    pub all_points: AllPoints,
 }
 
 impl DifficultyResult {
-    fn from_curve(difficulty: Difficulty, c: &ClassCurve) -> Self {
+    fn from_curve(difficulty: Difficulty, c: &ClassCurve, all_points: AllPoints) -> Self {
         let (ap11, ap40) = average_precision(&c.precision);
         let aos = c.aos.as_ref().map(average_precision);
         Self {
@@ -68,6 +75,7 @@ impl DifficultyResult {
             orientation: c.aos.map(|a| a.to_vec()),
             thresholds: c.thresholds.clone(),
             recall: c.recall.clone(),
+            all_points,
         }
     }
 }
@@ -110,7 +118,7 @@ pub struct Report {
 }
 
 /// Evaluates Car detections against ground truth, frame by frame, for every [`Metric`], [`Difficulty`] and
-/// overlap in [`MIN_OVERLAPS`].
+/// overlap in [`MIN_OVERLAPS`], with the devkit's AP and the all-points AP ([`crate::allpoints`]) side by side.
 ///
 /// `frames[k] = (ground truth, detections)` of one image. AOS is computed unless some detection (of any class)
 /// has `alpha == -10`, as in the devkit; unlike the devkit it is reported for BEV and 3D as well (the devkit
@@ -119,23 +127,26 @@ pub struct Report {
 /// reports AP 0 with the counts.
 pub fn evaluate(frames: &[(Vec<Object>, Vec<Object>)]) -> Report {
     let compute_aos = !frames.iter().flat_map(|f| &f.1).any(|d| d.alpha == -10.0);
-    let mut results = Vec::new();
-    for &min_overlap in &MIN_OVERLAPS {
-        for metric in Metric::ALL {
-            let difficulties = Difficulty::ALL
-                .iter()
-                .map(|&d| {
-                    DifficultyResult::from_curve(
-                        d,
-                        &eval_class(frames, metric, d, min_overlap, compute_aos),
-                    )
-                })
-                .collect();
-            results.push(MetricResult {
+    let mut results: Vec<MetricResult> = MIN_OVERLAPS
+        .iter()
+        .flat_map(|&min_overlap| {
+            Metric::ALL.map(|metric| MetricResult {
                 metric,
                 min_overlap,
-                difficulties,
-            });
+                difficulties: Vec::with_capacity(Difficulty::ALL.len()),
+            })
+        })
+        .collect();
+    // The overlaps do not depend on the minimum overlap: clean each metric and difficulty once.
+    for metric in Metric::ALL {
+        for d in Difficulty::ALL {
+            let (clean, n_gt) = clean_frames(frames, metric, d);
+            for m in results.iter_mut().filter(|m| m.metric == metric) {
+                let curve = eval_clean(&clean, n_gt, m.min_overlap, compute_aos);
+                let all = all_points_clean(&clean, n_gt, m.min_overlap);
+                m.difficulties
+                    .push(DifficultyResult::from_curve(d, &curve, all));
+            }
         }
     }
     let moderate_recall = Metric::ALL
@@ -188,13 +199,24 @@ impl Report {
         std::fs::write(path, text).map_err(|e| EvalError::io(path, e))
     }
 
-    /// Writes one precision-recall PNG per metric and minimum overlap, `pr_{metric}_{overlap}.png` (for example
-    /// `pr_bev_0.7.png`), Easy / Moderate / Hard in the colours of [`crate::plot`]; returns the paths.
-    pub fn write_pr_curves(&self, dir: &Path) -> Result<Vec<std::path::PathBuf>, EvalError> {
+    /// Writes one precision-recall PNG (the devkit's curve) per metric and minimum overlap,
+    /// `{prefix}pr_{metric}_{overlap}{suffix}.png` (for example `kitti13-pr_bev_0.7-pipeline.png`), Easy /
+    /// Moderate / Hard in the colours of [`crate::plot`], each legend with the devkit's and the all-points AP;
+    /// returns the paths.
+    pub fn write_pr_curves(
+        &self,
+        dir: &Path,
+        prefix: &str,
+        suffix: &str,
+    ) -> Result<Vec<std::path::PathBuf>, EvalError> {
         use crate::plot::{EASY, HARD, MODERATE, PrCurve, pr_curve_png};
         let mut out = Vec::new();
         for m in &self.results {
-            let path = dir.join(format!("pr_{}_{:.1}.png", m.metric.name(), m.min_overlap));
+            let path = dir.join(format!(
+                "{prefix}pr_{}_{:.1}{suffix}.png",
+                m.metric.name(),
+                m.min_overlap
+            ));
             let title = format!(
                 "{} {} AP, IoU {:.1}, {} frames",
                 self.class,
@@ -209,8 +231,8 @@ impl Report {
                     let name = d.difficulty.name();
                     let name = format!("{}{}", name[..1].to_uppercase(), &name[1..]);
                     format!(
-                        "{name:<9} AP11 {:5.1}  AP40 {:5.1}  {} cars",
-                        d.ap11, d.ap40, d.gt_count
+                        "{name:<9} AP11 {:5.1}  AP40 {:5.1}  all points {:5.1}  {} cars",
+                        d.ap11, d.ap40, d.all_points.ap, d.gt_count
                     )
                 })
                 .collect();
@@ -231,11 +253,12 @@ impl Report {
         Ok(out)
     }
 
-    /// A plain-text table: one line per metric and overlap, AP11 / AP40 (and AOS) per difficulty with the
-    /// ground-truth and detection counts, then the Moderate recalls.
+    /// A plain-text table: one line per metric, overlap and difficulty: the devkit's AP11 / AP40 (and AOS)
+    /// with the ground-truth and detection counts, then the all-points AP with its recall, true and false
+    /// positives and false positives a frame; then the Moderate recalls.
     pub fn table(&self) -> String {
         let mut s = format!(
-            "Car, {} frames{}\n{:<6} {:>4}  {:<9} {:>7} {:>7} {:>7} {:>7} {:>5} {:>5}\n",
+            "Car, {} frames{}\n{:<6} {:>4}  {:<9} {:>7} {:>7} {:>7} {:>7} {:>5} {:>5} | {:>7} {:>6} {:>5} {:>5} {:>6}\n",
             self.frames,
             if self.aos_computed {
                 ""
@@ -250,13 +273,19 @@ impl Report {
             "AOS11",
             "AOS40",
             "gt",
-            "det"
+            "det",
+            "all AP",
+            "recall",
+            "TP",
+            "FP",
+            "FP/fr"
         );
         for m in &self.results {
             for d in &m.difficulties {
                 let aos = |x: Option<f64>| x.map_or("-".to_string(), |v| format!("{v:.2}"));
+                let a = &d.all_points;
                 s += &format!(
-                    "{:<6} {:>4.2}  {:<9} {:>7.2} {:>7.2} {:>7} {:>7} {:>5} {:>5}\n",
+                    "{:<6} {:>4.2}  {:<9} {:>7.2} {:>7.2} {:>7} {:>7} {:>5} {:>5} | {:>7.2} {:>6.3} {:>5} {:>5} {:>6.2}\n",
                     m.metric.name(),
                     m.min_overlap,
                     d.difficulty.name(),
@@ -265,10 +294,18 @@ impl Report {
                     aos(d.aos11),
                     aos(d.aos40),
                     d.gt_count,
-                    d.detection_count
+                    d.detection_count,
+                    a.ap,
+                    a.max_recall,
+                    a.tp,
+                    a.fp,
+                    a.fp_per_frame
                 );
             }
         }
+        s += "AP11, AP40, AOS: the KITTI devkit (41 sampled score thresholds; on N < 40 cars AP40 <= (N - 1) / 40).\n\
+              all AP: all-points AP_R40 from every detection, matched greedily by score, not capped; recall, TP, FP\n\
+              and FP a frame with every detection kept.\n";
         for r in &self.moderate_recall {
             s += &format!(
                 "moderate recall ({}): {:.3} at IoU 0.5, {:.3} at IoU 0.7\n",

@@ -67,6 +67,13 @@ fn ground_truth_as_results_on_the_13_frames() {
             let x = r.get(m, 0.7, *d).unwrap();
             assert_eq!((x.gt_count, x.tp, x.fp, x.fn_), (n, n, 0, 0), "{m:?} {d:?}");
             assert_eq!((x.ap11, x.ap40), capped(n), "{m:?} {d:?}");
+            // The all-points AP reads the whole curve: every car found, 100 whatever n.
+            let a = &x.all_points;
+            assert_eq!(
+                (a.ap, a.max_recall, a.tp, a.fp),
+                (100.0, 1.0, n, 0),
+                "{m:?} {d:?}"
+            );
         }
     }
     // Vans and DontCare lines reported as cars too. The Vans are neither hits nor false positives (every
@@ -98,6 +105,10 @@ fn ground_truth_as_results_on_the_13_frames() {
         ] {
             let x = with_vans.get(m, 0.7, d).unwrap();
             assert_eq!((x.tp, x.fp), (plain.tp, fp), "{m:?} {d:?}");
+            // The same ignore rules in the all-points matching.
+            let a = &x.all_points;
+            assert_eq!((a.tp, a.fp), (plain.tp, fp), "{m:?} {d:?}");
+            assert!(fp > 0 || a.ap == 100.0, "{m:?} {d:?}");
         }
     }
 }

@@ -27,18 +27,29 @@ pub struct Fig1<'a> {
 /// The d value drawn darkest in panel (a), metres; nearer points are brighter.
 pub const DEPTH_FAR_M: f64 = 80.0;
 
-/// Writes `{prefix}_a_depth.png`, `{prefix}_b_objectness.png`, `{prefix}_c_candidates.png` and
-/// `{prefix}_d_detections.png` into `dir` and returns their paths.
+/// Writes `{prefix}-a_depth.png`, `{prefix}-b_objectness.png`, `{prefix}-c_candidates{stage}.png` and
+/// `{prefix}-d_detections{stage}.png` into `dir` and returns their paths (`velofcn eval` passes
+/// `kitti-000008` and `-pipeline`, say: panels c and d depend on the detection stage, a and b do not).
 ///
 /// (a) the d channel, one cell = 2 x 4 pixels, near bright / far ([`DEPTH_FAR_M`]) dark, empty cells black;
 /// (b) the vehicle confidence 0..1 on the same grid (empty cells black); (c) and (d) a bird's-eye view
 /// ([`BevView::default`]) of the map's points, the candidates (c) or the detections (d), and the ground truth
 /// drawn last so that it stays visible. Colours: see [`crate::plot`].
-pub fn write_fig1(dir: &Path, prefix: &str, fig: &Fig1<'_>) -> Result<[PathBuf; 4], EvalError> {
+pub fn write_fig1(
+    dir: &Path,
+    prefix: &str,
+    stage: &str,
+    fig: &Fig1<'_>,
+) -> Result<[PathBuf; 4], EvalError> {
     let (rows, cols) = (fig.map.rows(), fig.map.cols());
     let mask = fig.map.plane(Plane::Mask);
-    let paths = ["a_depth", "b_objectness", "c_candidates", "d_detections"]
-        .map(|s| dir.join(format!("{prefix}_{s}.png")));
+    let paths = [
+        "a_depth".to_string(),
+        "b_objectness".to_string(),
+        format!("c_candidates{stage}"),
+        format!("d_detections{stage}"),
+    ]
+    .map(|s| dir.join(format!("{prefix}-{s}.png")));
     map_png(
         &paths[0],
         &format!("(a) point map, d channel: near bright, {DEPTH_FAR_M:.0} m and beyond dark"),
@@ -124,7 +135,11 @@ mod tests {
             gt_cars: &car,
             gt_other: &[],
         };
-        let paths = write_fig1(&dir, "f", &fig).unwrap();
+        let paths = write_fig1(&dir, "f", "-pipeline", &fig).unwrap();
+        assert!(
+            paths[0].ends_with("f-a_depth.png")
+                && paths[3].ends_with("f-d_detections-pipeline.png")
+        );
         let size = |p: &Path| {
             let d = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(p).unwrap()));
             let r = d.read_info().unwrap();
@@ -137,7 +152,7 @@ mod tests {
             objectness: &obj[..10],
             ..fig
         };
-        assert!(write_fig1(&dir, "g", &bad).is_err());
+        assert!(write_fig1(&dir, "g", "", &bad).is_err());
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }
