@@ -3,7 +3,7 @@
 use crate::config::SimConfig;
 use crate::error::SimError;
 use crate::labels::make_labels;
-use crate::layout::generate;
+use crate::street::generate;
 use crate::raycast::{Caster, RayStats};
 use crate::scene::{Scene, SimObject};
 use crate::world::World;

@@ -1,7 +1,7 @@
 //! Moving actors on a ground, turned into a [`Scene`] at any time.
 
 use crate::ground::Ground;
-use crate::models::Model;
+use crate::objects::Model;
 use crate::scene::{NO_OWNER, Primitive, Scene, SimObject};
 use crate::shape::Shape;
 use nalgebra::Vector3;
@@ -133,7 +133,7 @@ impl World {
 mod tests {
     use super::*;
     use crate::ground::Road;
-    use crate::models::car;
+    use crate::objects::car;
     use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;
 
@@ -177,10 +177,10 @@ mod tests {
         );
         for k in 0..30 {
             let model = match k % 5 {
-                0 => crate::models::van(&mut rng),
-                1 => crate::models::truck(&mut rng),
-                2 => crate::models::pedestrian(&mut rng),
-                3 => crate::models::cyclist(&mut rng),
+                0 => crate::objects::van(&mut rng),
+                1 => crate::objects::truck(&mut rng),
+                2 => crate::objects::pedestrian(&mut rng),
+                3 => crate::objects::cyclist(&mut rng),
                 _ => car(&mut rng),
             };
             let world = World {

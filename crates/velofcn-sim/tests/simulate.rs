@@ -10,7 +10,7 @@ use velofcn_sim::ground::{Ground, Road};
 use velofcn_sim::realism::{REAL_MEDIAN_POINTS, car_point_counts, intensity_summary, table};
 use velofcn_sim::world::{Actor, World};
 use velofcn_sim::{
-    Caster, FRAME_PERIOD_S, Scene, SimConfig, Simulator, labels, models, write_sequence_tree,
+    Caster, FRAME_PERIOD_S, Scene, SimConfig, Simulator, labels, objects, write_sequence_tree,
     write_tree,
 };
 
@@ -192,7 +192,7 @@ fn flat_world(actors: Vec<Actor>) -> World {
     }
 }
 
-fn actor(model: models::Model, x: f64, y: f64, id: u64) -> Actor {
+fn actor(model: objects::Model, x: f64, y: f64, id: u64) -> Actor {
     Actor {
         model,
         pos: [x, y],
@@ -207,9 +207,9 @@ fn actor(model: models::Model, x: f64, y: f64, id: u64) -> Actor {
 fn occlusion_comes_from_the_ray_casting() {
     let cfg = SimConfig::default();
     let mut rng = ChaCha8Rng::seed_from_u64(3);
-    let front = models::van(&mut rng);
-    let hidden = models::car(&mut rng);
-    let alone = models::car(&mut rng);
+    let front = objects::van(&mut rng);
+    let hidden = objects::car(&mut rng);
+    let alone = objects::car(&mut rng);
     let world = flat_world(vec![
         actor(front, 10.0, 0.0, 1),
         actor(hidden, 18.0, 0.3, 2),
@@ -319,9 +319,9 @@ fn foliage_is_noisy_and_partly_transparent() {
             mean_free_path: 1.5,
         },
     };
-    let crown = models::Model {
+    let crown = objects::Model {
         kind: None,
-        parts: vec![models::Part {
+        parts: vec![objects::Part {
             shape: Shape::Ellipsoid {
                 c: [0.0, 0.0, 2.5],
                 r: [1.5, 1.5, 1.5],
@@ -332,7 +332,7 @@ fn foliage_is_noisy_and_partly_transparent() {
         size: [3.0, 3.0, 4.0],
     };
     let mut rng = ChaCha8Rng::seed_from_u64(5);
-    let wall = models::building(&mut rng, 30.0, 1.0);
+    let wall = objects::building(&mut rng, 30.0, 1.0);
     let mut wall = actor(wall, 20.0, 0.0, 2);
     wall.yaw = std::f64::consts::FRAC_PI_2;
     let world = flat_world(vec![actor(crown, 10.0, 0.0, 1), wall]);

@@ -3,7 +3,7 @@
 
 use crate::config::SimConfig;
 use crate::ground::{Ground, Road};
-use crate::models::{self, Model};
+use crate::objects::{self, Model};
 use crate::world::{Actor, World};
 use rand::Rng;
 use rand::seq::SliceRandom;
@@ -196,11 +196,11 @@ pub fn generate(cfg: &SimConfig, rng: &mut ChaCha8Rng) -> World {
         }
         let u: f64 = rng.random();
         let model = if u < sc.truck_fraction && !slot.parked {
-            models::truck(rng)
+            objects::truck(rng)
         } else if u < sc.truck_fraction + sc.van_fraction {
-            models::van(rng)
+            objects::van(rng)
         } else {
-            models::car(rng)
+            objects::car(rng)
         };
         if placer.try_add(model, slot.pos, slot.yaw, slot.speed, 0.35) {
             if is_front {
@@ -217,7 +217,7 @@ pub fn generate(cfg: &SimConfig, rng: &mut ChaCha8Rng) -> World {
             rng.random_range(-20.0..60.0),
             first_lane + rng.random_range(0.5..1.0),
         );
-        let m = models::cyclist(rng);
+        let m = objects::cyclist(rng);
         let speed = rng.random_range(2.5..6.0);
         placer.try_add(m, p, heading + rng.random_range(-0.05..0.05), speed, 0.3);
     }
@@ -227,7 +227,7 @@ pub fn generate(cfg: &SimConfig, rng: &mut ChaCha8Rng) -> World {
             rng.random_range(-20.0..50.0),
             side * (hw + rng.random_range(0.6..3.2)),
         );
-        let m = models::pedestrian(rng);
+        let m = objects::pedestrian(rng);
         let walking = rng.random_bool(0.7);
         let yaw = if walking {
             heading + if rng.random_bool(0.5) { 0.0 } else { PI } + rng.random_range(-0.2..0.2)
@@ -257,17 +257,17 @@ pub fn generate(cfg: &SimConfig, rng: &mut ChaCha8Rng) -> World {
                     a + len / 2.0,
                     side * (setback + rng.random_range(0.0..2.0) + depth / 2.0),
                 );
-                placer.try_add(models::building(rng, len, depth), p, heading, 0.0, 0.0);
+                placer.try_add(objects::building(rng, len, depth), p, heading, 0.0, 0.0);
             } else if rng.random_bool(0.4) {
                 let p = road.world(a + len / 2.0, side * (setback + 0.3));
-                placer.try_add(models::building(rng, len, 0.3), p, heading, 0.0, 0.0);
+                placer.try_add(objects::building(rng, len, 0.3), p, heading, 0.0, 0.0);
             }
             a += len + rng.random_range(0.0..12.0);
         }
         let n_poles = rng.random_range(0..=sc.max_poles / 2);
         for _ in 0..n_poles {
             let p = road.world(rng.random_range(-60.0..90.0), side * (hw + 0.4));
-            placer.try_add(models::pole(rng), p, heading, 0.0, 0.1);
+            placer.try_add(objects::pole(rng), p, heading, 0.0, 0.1);
         }
         let n_veg = rng.random_range(0..=sc.max_vegetation / 2);
         for _ in 0..n_veg {
@@ -275,7 +275,7 @@ pub fn generate(cfg: &SimConfig, rng: &mut ChaCha8Rng) -> World {
                 rng.random_range(-60.0..90.0),
                 side * (hw + rng.random_range(1.2..sidewalk.max(1.3))),
             );
-            let m = models::vegetation(rng);
+            let m = objects::vegetation(rng);
             placer.try_add(m, p, rng.random_range(-PI..PI), 0.0, 0.0);
         }
     }
