@@ -59,7 +59,7 @@ fn bench(c: &mut Criterion) {
                 let mut n = 0;
                 for m in &frames {
                     n += det
-                        .detect(&m.map.data, m.map.rows, m.map.cols, &m.objectness, &m.boxes)
+                        .detect(m.map.view(), &m.objectness, &m.boxes)
                         .unwrap()
                         .len();
                 }

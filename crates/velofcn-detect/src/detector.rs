@@ -3,12 +3,12 @@
 use crate::error::{DetectError, Result};
 use crate::fit::PointFitter;
 use crate::grid::PointGrid;
-use crate::hot::{InsideTest, extents_at_least};
+use crate::inside::{InsideTest, extents_at_least};
 use crate::index::{CODE, NeighbourIndex};
-use crate::order::order_by_score;
+use crate::score_order::order_by_score;
 use crate::{Candidate, DetectConfig, DetectStats, Detection, DetectionClass, Refine};
 use nalgebra::Vector3;
-use velofcn_geom::{Box3, PLANES, Plane, decode_corners, wrap_angle};
+use velofcn_geom::{Box3, Plane, PointMapRef, decode_corners, wrap_angle};
 
 /// Decodes candidates and runs the NMS of the paper's "Testing Phase", reusing its buffers between frames: after
 /// the first frames of a given size [`Detector::detect`] allocates nothing.
@@ -72,7 +72,7 @@ impl Detector {
 
     /// Detects vehicles in one frame.
     ///
-    /// - `point_map`: `PLANES x rows x cols` (d, z, x, y, intensity, mask; see [`velofcn_geom::Plane`]).
+    /// - `points`: the point map, the one layout every stage reads ([`PointMapRef`]: its shape sets rows and cols).
     /// - `objectness`: `2 x rows x cols` softmax planes, channel 1 = vehicle.
     /// - `boxes`: `24 x rows x cols`, the encoded corners of eq. (4) per cell.
     ///
@@ -92,18 +92,17 @@ impl Detector {
     /// [`Refine::MeanOfNeighbours`] (not in the paper) a pick's box is fitted to the mean corner vector of its
     /// neighbours within `delta` instead of its own, and that box removes the points.
     ///
-    /// Returns an error only when a buffer's length does not match its shape.
+    /// Returns an error only when the objectness or box buffer's length does not match the point map's shape.
     pub fn detect(
         &mut self,
-        point_map: &[f32],
-        rows: usize,
-        cols: usize,
+        points: PointMapRef<'_>,
         objectness: &[f32],
         boxes: &[f32],
     ) -> Result<&[Detection]> {
+        let (rows, cols) = (points.rows(), points.cols());
         let n = rows
             .checked_mul(cols)
-            .filter(|n| n.checked_mul(PLANES * CODE).is_some() && *n <= u32::MAX as usize);
+            .filter(|n| n.checked_mul(velofcn_geom::PLANES * CODE).is_some() && *n <= u32::MAX as usize);
         let Some(n) = n else {
             return Err(DetectError::BadDimensions {
                 rows,
@@ -111,14 +110,13 @@ impl Detector {
                 reason: "rows x cols overflows",
             });
         };
-        check("point_map", PLANES, rows, cols, point_map.len())?;
         check("objectness", 2, rows, cols, objectness.len())?;
         check("boxes", CODE, rows, cols, boxes.len())?;
         self.stats = DetectStats {
             cells: n,
             ..Default::default()
         };
-        self.collect_candidates(point_map, n, cols, objectness, boxes);
+        self.collect_candidates(points, n, cols, objectness, boxes);
         self.nms();
         let before = self.detections.len();
         if self.config.gathers_points() {
@@ -175,7 +173,7 @@ impl Detector {
 
     fn collect_candidates(
         &mut self,
-        pm: &[f32],
+        pm: PointMapRef<'_>,
         n: usize,
         cols: usize,
         obj: &[f32],
@@ -184,12 +182,11 @@ impl Detector {
         self.candidates.clear();
         self.vecs.clear();
         self.fitter.clear();
-        let plane = |p: Plane| &pm[p as usize * n..(p as usize + 1) * n];
         let (xs, ys, zs, mask) = (
-            plane(Plane::X),
-            plane(Plane::Y),
-            plane(Plane::Z),
-            plane(Plane::Mask),
+            pm.plane(Plane::X),
+            pm.plane(Plane::Y),
+            pm.plane(Plane::Z),
+            pm.plane(Plane::Mask),
         );
         let (bg, fg) = obj.split_at(n);
         let thr = self.config.objectness_threshold;

@@ -21,14 +21,16 @@
 //!
 //! ```
 //! use velofcn_detect::{DetectConfig, Detector};
+//! use velofcn_geom::PointMapRef;
 //! let mut det = Detector::new(DetectConfig::default()).unwrap();
 //! let (rows, cols) = (4, 8);
 //! let n = rows * cols;
-//! let point_map = vec![0.0f32; 6 * n]; // no points
+//! let data = vec![0.0f32; 6 * n]; // no points
+//! let points = PointMapRef::new(rows, cols, &data).unwrap();
 //! let objectness = vec![0.5f32; 2 * n];
 //! let boxes = vec![0.0f32; 24 * n];
-//! assert!(det.detect(&point_map, rows, cols, &objectness, &boxes).unwrap().is_empty());
-//! assert!(det.detect(&point_map, rows, cols, &objectness[..n], &boxes).is_err());
+//! assert!(det.detect(points, &objectness, &boxes).unwrap().is_empty());
+//! assert!(det.detect(points, &objectness[..n], &boxes).is_err());
 //! ```
 #![warn(missing_docs)]
 
@@ -37,10 +39,9 @@ mod detector;
 mod error;
 mod fit;
 mod grid;
-mod hot;
+mod inside;
 pub mod index;
-mod kitti;
-mod order;
+mod score_order;
 mod rank;
 mod tracker;
 mod types;
@@ -49,7 +50,6 @@ pub use config::{DetectConfig, Refine, SizeGate};
 pub use detector::Detector;
 pub use error::{DetectError, Result};
 pub use fit::PointFitConfig;
-pub use kitti::{detection_to_kitti_label, detections_to_kitti_labels};
 pub use rank::RankConfig;
 pub use tracker::{Association, Track, Tracker, TrackerConfig, TrackerStats};
 pub use types::{Candidate, DetectStats, Detection, DetectionClass};

@@ -6,7 +6,11 @@ mod maps;
 
 use maps::*;
 use velofcn_detect::{DetectConfig, DetectError, Detector};
-use velofcn_geom::{PLANES, Plane};
+use velofcn_geom::{PLANES, Plane, PointMapRef};
+
+fn map(data: &[f32], rows: usize, cols: usize) -> PointMapRef<'_> {
+    PointMapRef::new(rows, cols, data).unwrap()
+}
 
 fn scene(seed: u64, n: usize) -> (Vec<velofcn_geom::Box3>, PerfectMaps) {
     let cars = random_cars(seed, n);
@@ -28,7 +32,7 @@ fn perfect_maps_give_back_every_car_once() {
         let (cars, m) = scene(seed, 8);
         let per = points_per_car(&m, cars.len());
         let dets: Vec<_> = det
-            .detect(&m.map.data, m.map.rows, m.map.cols, &m.objectness, &m.boxes)
+            .detect(m.map.view(), &m.objectness, &m.boxes)
             .unwrap()
             .iter()
             .map(|d| d.bbox)
@@ -59,7 +63,7 @@ fn nan_cells_are_skipped_and_counted() {
     let n = m.map.rows * m.map.cols;
     let mut det = Detector::new(DetectConfig::default()).unwrap();
     let clean = det
-        .detect(&m.map.data, m.map.rows, m.map.cols, &m.objectness, &m.boxes)
+        .detect(m.map.view(), &m.objectness, &m.boxes)
         .unwrap()
         .len();
     let valid: Vec<usize> = (0..n)
@@ -77,7 +81,7 @@ fn nan_cells_are_skipped_and_counted() {
         m.boxes[(5 + i) * n + k] = f32::INFINITY;
     }
     let got = det
-        .detect(&m.map.data, m.map.rows, m.map.cols, &m.objectness, &m.boxes)
+        .detect(m.map.view(), &m.objectness, &m.boxes)
         .unwrap();
     assert!(
         got.iter()
@@ -93,13 +97,14 @@ fn empty_maps_give_empty_output() {
     let (r, c) = (64, 512);
     let n = r * c;
     let obj: Vec<f32> = (0..2 * n).map(|i| if i < n { 0.0 } else { 1.0 }).collect();
+    let pm = vec![0.0; PLANES * n];
     let out = det
-        .detect(&vec![0.0; PLANES * n], r, c, &obj, &vec![0.0; 24 * n])
+        .detect(map(&pm, r, c), &obj, &vec![0.0; 24 * n])
         .unwrap();
     assert!(out.is_empty());
     assert_eq!(det.stats().valid, 0);
-    assert!(det.detect(&[], 0, 0, &[], &[]).unwrap().is_empty());
-    assert!(det.detect(&[], 0, 7, &[], &[]).unwrap().is_empty());
+    assert!(det.detect(map(&[], 0, 0), &[], &[]).unwrap().is_empty());
+    assert!(det.detect(map(&[], 0, 7), &[], &[]).unwrap().is_empty());
 }
 
 #[test]
@@ -108,21 +113,11 @@ fn mismatched_shapes_are_errors() {
     let (r, c) = (4, 6);
     let n = r * c;
     let (pm, obj, bx) = (vec![0.0; PLANES * n], vec![0.0; 2 * n], vec![0.0; 24 * n]);
-    assert!(det.detect(&pm, r, c, &obj, &bx).is_ok());
-    let e = det.detect(&pm[1..], r, c, &obj, &bx).unwrap_err();
-    assert!(
-        matches!(
-            e,
-            DetectError::Shape {
-                map: "point_map",
-                expected: 144,
-                got: 143,
-                ..
-            }
-        ),
-        "{e}"
-    );
-    let e = det.detect(&pm, r, c, &obj[..n], &bx).unwrap_err();
+    assert!(det.detect(map(&pm, r, c), &obj, &bx).is_ok());
+    // The point map's own shape is checked once, where the view is made.
+    assert!(PointMapRef::new(r, c, &pm[1..]).is_err());
+    assert!(PointMapRef::new(usize::MAX, 3, &pm).is_err());
+    let e = det.detect(map(&pm, r, c), &obj[..n], &bx).unwrap_err();
     assert!(
         matches!(
             e,
@@ -133,12 +128,12 @@ fn mismatched_shapes_are_errors() {
         ),
         "{e}"
     );
-    let e = det.detect(&pm, r, c, &obj, &bx[..23 * n]).unwrap_err();
+    let e = det.detect(map(&pm, r, c), &obj, &bx[..23 * n]).unwrap_err();
     assert!(matches!(e, DetectError::Shape { map: "boxes", .. }), "{e}");
-    let e = det.detect(&pm, c, r + 1, &obj, &bx).unwrap_err();
+    // Objectness and boxes sized for another shape than the point map's.
+    let pm2 = vec![0.0; PLANES * (r + 1) * c];
+    let e = det.detect(map(&pm2, r + 1, c), &obj, &bx).unwrap_err();
     assert!(matches!(e, DetectError::Shape { .. }), "{e}");
-    let e = det.detect(&pm, usize::MAX, 3, &obj, &bx).unwrap_err();
-    assert!(matches!(e, DetectError::BadDimensions { .. }), "{e}");
 }
 
 #[test]
@@ -152,7 +147,7 @@ fn the_threshold_and_min_score_are_honoured() {
     };
     let mut det = Detector::new(cfg).unwrap();
     assert!(
-        det.detect(&m.map.data, m.map.rows, m.map.cols, &m.objectness, &m.boxes)
+        det.detect(m.map.view(), &m.objectness, &m.boxes)
             .unwrap()
             .is_empty()
     );
@@ -164,7 +159,7 @@ fn the_threshold_and_min_score_are_honoured() {
     };
     let mut det = Detector::new(cfg).unwrap();
     assert!(
-        det.detect(&m.map.data, m.map.rows, m.map.cols, &m.objectness, &m.boxes)
+        det.detect(m.map.view(), &m.objectness, &m.boxes)
             .unwrap()
             .is_empty()
     );
@@ -172,7 +167,7 @@ fn the_threshold_and_min_score_are_honoured() {
     // Each detection's score is its candidates' count and its support is at most that.
     let mut det = Detector::new(DetectConfig::default()).unwrap();
     for d in det
-        .detect(&m.map.data, m.map.rows, m.map.cols, &m.objectness, &m.boxes)
+        .detect(m.map.view(), &m.objectness, &m.boxes)
         .unwrap()
     {
         assert!(d.score >= 5.0 && d.num_points >= 1);

@@ -59,7 +59,7 @@ fn check(config: velofcn_detect::DetectConfig) {
         .collect();
     let mut det = velofcn_detect::Detector::new(config).unwrap();
     for m in &frames {
-        det.detect(&m.map.data, m.map.rows, m.map.cols, &m.objectness, &m.boxes)
+        det.detect(m.map.view(), &m.objectness, &m.boxes)
             .unwrap();
     }
     // This test binary runs this one test, so no other thread allocates meanwhile.
@@ -67,7 +67,7 @@ fn check(config: velofcn_detect::DetectConfig) {
     let mut found = 0;
     for m in frames.iter().rev() {
         found += det
-            .detect(&m.map.data, m.map.rows, m.map.cols, &m.objectness, &m.boxes)
+            .detect(m.map.view(), &m.objectness, &m.boxes)
             .unwrap()
             .len();
     }

@@ -52,7 +52,7 @@ fn evaluate(
         let per = points_per_car(m, cars.len());
         let (obj, boxes) = corrupt(m, sigma, flip, &mut rng);
         let dets: Vec<Box3> = det
-            .detect(&m.map.data, m.map.rows, m.map.cols, &obj, &boxes)
+            .detect(m.map.view(), &obj, &boxes)
             .unwrap()
             .iter()
             .map(|d| d.bbox)

@@ -73,7 +73,7 @@ fn perfect_network_on_simulated_frames(config: DetectConfig, min_iou: f64) {
         let m = perfect_maps(&proj, &f.points, &cars, &ignored);
         let per = points_per_car(&m, cars.len());
         let dets: Vec<Box3> = det
-            .detect(&m.map.data, m.map.rows, m.map.cols, &m.objectness, &m.boxes)
+            .detect(m.map.view(), &m.objectness, &m.boxes)
             .unwrap()
             .iter()
             .map(|d| d.bbox)
@@ -125,7 +125,7 @@ fn tracker_on_a_simulated_sequence() {
             let m = perfect_maps(&proj, &f.points, &cars, &ignored);
             let per = points_per_car(&m, cars.len());
             let dets = det
-                .detect(&m.map.data, m.map.rows, m.map.cols, &m.objectness, &m.boxes)
+                .detect(m.map.view(), &m.objectness, &m.boxes)
                 .unwrap();
             let out = tracker.update(dets, k as f64 * 0.1);
             // Truth: the cars the detector can see (>= 5 points in the front view).

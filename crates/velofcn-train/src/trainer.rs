@@ -407,7 +407,8 @@ impl Trainer {
                     err_count += 1;
                 }
             }
-            let dets = detector.detect(&sample.map, h, w, out.objectness, out.boxes)?;
+            let points = velofcn_geom::PointMapRef::new(h, w, &sample.map)?;
+            let dets = detector.detect(points, out.objectness, out.boxes)?;
             ap.add_frame(dets, &frame.truth.cars, &frame.truth.ignored, 0.7);
             rep.frames += 1;
         }
