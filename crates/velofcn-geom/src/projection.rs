@@ -31,6 +31,36 @@ pub enum Plane {
     Mask = 5,
 }
 
+impl Plane {
+    /// Every plane, in storage order.
+    pub const ALL: [Plane; PLANES] = [
+        Plane::D,
+        Plane::Z,
+        Plane::X,
+        Plane::Y,
+        Plane::Intensity,
+        Plane::Mask,
+    ];
+
+    /// The plane's index in the map (its offset is `index * rows * cols`).
+    pub const fn index(self) -> usize {
+        self as usize
+    }
+
+    /// The plane's name in lower case (`d`, `z`, `x`, `y`, `intensity`, `mask`), as the C header
+    /// and the Python mirror spell it.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Plane::D => "d",
+            Plane::Z => "z",
+            Plane::X => "x",
+            Plane::Y => "y",
+            Plane::Intensity => "intensity",
+            Plane::Mask => "mask",
+        }
+    }
+}
+
 /// How the projector maps angles to cells (eq. 1). Rows are elevation, columns are azimuth.
 ///
 /// Row 0 is the top (`elevation_range_deg[1]`), column 0 the left edge (`azimuth_fov_deg[1]`, +y side), so the map
@@ -380,6 +410,11 @@ impl<'a> PointMapRef<'a> {
     /// All planes.
     pub fn data(&self) -> &'a [f32] {
         self.data
+    }
+
+    /// The FCN input: planes d and z, an NCHW tensor `1 x 2 x rows x cols`, in place (Sec. 2.1).
+    pub fn fcn_input(&self) -> &'a [f32] {
+        &self.data[..2 * self.rows * self.cols]
     }
 
     /// Whether cell `k` (row-major index) holds a point.

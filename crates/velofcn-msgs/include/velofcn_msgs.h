@@ -24,6 +24,14 @@
 #define VELOFCN_POINT_MAP_PLANES 6
 #define VELOFCN_BOX_MAP_PLANES 26
 
+/* Point-map planes (velofcn_geom::Plane): plane p of a rows x cols map starts at p * rows * cols */
+#define VELOFCN_PLANE_D 0
+#define VELOFCN_PLANE_Z 1
+#define VELOFCN_PLANE_X 2
+#define VELOFCN_PLANE_Y 3
+#define VELOFCN_PLANE_INTENSITY 4
+#define VELOFCN_PLANE_MASK 5
+
 /* Stage slots */
 #define VELOFCN_STAGE_INGEST 0
 #define VELOFCN_STAGE_INFER 1

@@ -3,11 +3,13 @@
 //! Both maps are `[f32]` slices of planes, each plane `rows * cols` cells in row-major order
 //! (row = elevation, column = azimuth), so a plane range is an NCHW tensor of batch 1.
 
+use velofcn_geom::PointMapRef;
+
 use crate::header::{FrameHeader, SCHEMA_VERSION};
 
-/// Planes of a point map: d, z (the FCN input of the paper's Sec. 2.1, in this order), then
-/// x, y, intensity and the mask.
-pub const POINT_MAP_PLANES: usize = 6;
+/// Planes of a point map: [`velofcn_geom::PLANES`], the one definition of the layout (d, z, x, y,
+/// intensity, mask; see [`velofcn_geom::Plane`]).
+pub const POINT_MAP_PLANES: usize = velofcn_geom::PLANES;
 
 /// Planes of a box map: 2 objectness planes (softmax of deconv6a: background, vehicle) then 24
 /// box planes (deconv6b: the 8 corners' offsets, eq. 3).
@@ -15,23 +17,6 @@ pub const BOX_MAP_PLANES: usize = 26;
 
 /// Upper bound on rows and on columns accepted from shared memory (protects size arithmetic).
 pub const MAX_DIM: u32 = 8192;
-
-/// The planes of a point map, in payload order.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum PointPlane {
-    /// Horizontal range `sqrt(x^2 + y^2)` (paper Sec. 2.1), metres.
-    D = 0,
-    /// Height, metres (lidar frame).
-    Z = 1,
-    /// x, metres (lidar frame, forward).
-    X = 2,
-    /// y, metres (lidar frame, left).
-    Y = 3,
-    /// Reflectance.
-    Intensity = 4,
-    /// 1.0 for a filled cell, 0.0 for an empty one.
-    Mask = 5,
-}
 
 /// Number of `f32` in a point map payload of `rows x cols`.
 pub const fn point_map_len(rows: usize, cols: usize) -> usize {
@@ -111,50 +96,16 @@ pub fn check_map(header: &FrameHeader, len: usize, planes: usize) -> Result<usiz
     Ok(cells)
 }
 
-/// A point map checked against its header, read in place.
-#[derive(Debug, Clone, Copy)]
-pub struct PointMapView<'a> {
-    data: &'a [f32],
-    rows: usize,
-    cols: usize,
-}
-
-impl<'a> PointMapView<'a> {
-    /// Checks the header (version, planes, dimensions) against the payload length.
-    pub fn new(header: &FrameHeader, data: &'a [f32]) -> Result<Self, LayoutError> {
-        check_map(header, data.len(), POINT_MAP_PLANES)?;
-        Ok(Self {
-            data,
-            rows: header.rows as usize,
-            cols: header.cols as usize,
-        })
-    }
-
-    /// Rows (elevation).
-    pub fn rows(&self) -> usize {
-        self.rows
-    }
-
-    /// Columns (azimuth).
-    pub fn cols(&self) -> usize {
-        self.cols
-    }
-
-    /// One plane, `rows * cols` cells.
-    pub fn plane(&self, p: PointPlane) -> &'a [f32] {
-        let n = self.rows * self.cols;
-        &self.data[p as usize * n..(p as usize + 1) * n]
-    }
-
-    /// The FCN input: planes d and z, an NCHW tensor `1 x 2 x rows x cols`, in place.
-    pub fn fcn_input(&self) -> &'a [f32] {
-        &self.data[..2 * self.rows * self.cols]
-    }
-
-    /// The whole payload.
-    pub fn as_slice(&self) -> &'a [f32] {
-        self.data
-    }
+/// A point map checked against its header (version, planes, dimensions) and its payload
+/// length, as the one point-map type every stage reads: [`velofcn_geom::PointMapRef`], in place.
+pub fn point_map<'a>(header: &FrameHeader, data: &'a [f32]) -> Result<PointMapRef<'a>, LayoutError> {
+    check_map(header, data.len(), POINT_MAP_PLANES)?;
+    PointMapRef::new(header.rows as usize, header.cols as usize, data).map_err(|_| {
+        LayoutError::Length {
+            found: data.len(),
+            expected: POINT_MAP_PLANES * header.rows as usize * header.cols as usize,
+        }
+    })
 }
 
 /// A box map checked against its header, read in place.
@@ -200,6 +151,7 @@ impl<'a> BoxMapView<'a> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use velofcn_geom::Plane;
 
     fn header(rows: u32, cols: u32, planes: u32) -> FrameHeader {
         FrameHeader::new(0, 1, rows, cols, planes)
@@ -209,10 +161,10 @@ mod tests {
     fn point_map_planes_are_disjoint_and_ordered() {
         let (r, c) = (3, 5);
         let data: Vec<f32> = (0..point_map_len(r, c)).map(|i| i as f32).collect();
-        let v = PointMapView::new(&header(3, 5, 6), &data).unwrap();
-        assert_eq!(v.plane(PointPlane::D)[0], 0.0);
-        assert_eq!(v.plane(PointPlane::Z)[0], 15.0);
-        assert_eq!(v.plane(PointPlane::Mask)[14], (6 * 15 - 1) as f32);
+        let v = point_map(&header(3, 5, 6), &data).unwrap();
+        assert_eq!(v.plane(Plane::D)[0], 0.0);
+        assert_eq!(v.plane(Plane::Z)[0], 15.0);
+        assert_eq!(v.plane(Plane::Mask)[14], (6 * 15 - 1) as f32);
         assert_eq!(v.fcn_input().len(), 30);
         assert_eq!(v.fcn_input()[29], 29.0);
     }
@@ -229,30 +181,30 @@ mod tests {
     fn inconsistent_headers_are_rejected() {
         let data = vec![0.0f32; point_map_len(4, 4)];
         assert!(matches!(
-            PointMapView::new(&header(4, 5, 6), &data),
+            point_map(&header(4, 5, 6), &data),
             Err(LayoutError::Length {
                 found: 96,
                 expected: 120
             })
         ));
         assert!(matches!(
-            PointMapView::new(&header(4, 4, 2), &data),
+            point_map(&header(4, 4, 2), &data),
             Err(LayoutError::Planes { .. })
         ));
         assert!(matches!(
-            PointMapView::new(&header(0, 4, 6), &data),
+            point_map(&header(0, 4, 6), &data),
             Err(LayoutError::Dimensions { .. })
         ));
         assert!(matches!(
-            PointMapView::new(&header(u32::MAX, u32::MAX, 6), &data),
+            point_map(&header(u32::MAX, u32::MAX, 6), &data),
             Err(LayoutError::Dimensions { .. })
         ));
         let mut h = header(4, 4, 6);
         h.schema_version = 99;
         assert!(matches!(
-            PointMapView::new(&h, &data),
+            point_map(&h, &data),
             Err(LayoutError::SchemaVersion { .. })
         ));
-        assert!(PointMapView::new(&header(4, 4, 6), &data).is_ok());
+        assert!(point_map(&header(4, 4, 6), &data).is_ok());
     }
 }

@@ -172,6 +172,10 @@ fn header_constants_match_rust() {
         POINT_MAP_PLANES.to_string()
     );
     assert_eq!(define("VELOFCN_BOX_MAP_PLANES"), BOX_MAP_PLANES.to_string());
+    for p in Plane::ALL {
+        let name = format!("VELOFCN_PLANE_{}", p.name().to_uppercase());
+        assert_eq!(define(&name), p.index().to_string(), "{name}");
+    }
     for s in Stage::ALL {
         let name = format!("VELOFCN_STAGE_{}", s.name().to_uppercase());
         assert_eq!(define(&name), s.index().to_string());

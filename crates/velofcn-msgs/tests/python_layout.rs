@@ -48,7 +48,14 @@ fn python_mirrors_match_rust() {
         ("Tracks", size_of::<Tracks>(), align_of::<Tracks>()),
     ];
     let names = type_names();
-    let lines: Vec<&str> = text.lines().collect();
+    let mut lines: Vec<&str> = text.lines().collect();
+    let planes = lines.pop().unwrap_or_default();
+    let names_rust: Vec<&str> = Plane::ALL.iter().map(|p| p.name()).collect();
+    assert_eq!(
+        planes,
+        format!("planes {} box={BOX_MAP_PLANES}", names_rust.join(" ")),
+        "point-map planes"
+    );
     assert_eq!(lines.len(), rust.len());
     for ((line, (name, size, align)), (_, wire)) in lines.iter().zip(rust).zip(names) {
         let f: Vec<&str> = line.split(' ').collect();

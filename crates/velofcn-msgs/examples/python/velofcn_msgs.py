@@ -11,6 +11,10 @@ MAX_STAGES = 4
 MAX_DETECTIONS = 128
 MAX_TRACKS = 128
 STAGE_NAMES = ["ingest", "infer", "detect", "spare"]
+# Point-map planes in storage order (velofcn_geom::Plane): plane p of a rows x cols map starts at
+# p * rows * cols floats.
+POINT_MAP_PLANES = ["d", "z", "x", "y", "intensity", "mask"]
+BOX_MAP_PLANES = 26
 
 
 class StageStamp(ctypes.Structure):
@@ -120,3 +124,4 @@ if __name__ == "__main__":
     for t in ALL:
         offs = " ".join(f"{f}={getattr(t, f).offset}" for f, _ in t._fields_)
         print(f"{t.__name__} {t.type_name()} {ctypes.sizeof(t)} {ctypes.alignment(t)} {offs}")
+    print("planes " + " ".join(POINT_MAP_PLANES) + f" box={BOX_MAP_PLANES}")
