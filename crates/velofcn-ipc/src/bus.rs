@@ -3,7 +3,8 @@
 use iceoryx2::prelude::*;
 use velofcn_msgs::FrameHeader;
 
-use crate::{IpcError, TopicQos};
+use crate::payload::Factory;
+use crate::{IpcError, Payload, TopicQos};
 
 /// One process's connection to the pipeline: an iceoryx2 node with signal handling disabled
 /// (the process's own `ctrlc` handler is the only owner of SIGINT/SIGTERM) and a service-name
@@ -33,15 +34,15 @@ impl Bus {
     /// with `kill -9` leaves its ports in the services' tables until someone does).
     pub fn new(name: &str, prefix: &str) -> Result<Self, IpcError> {
         init_iceoryx_log();
-        let node_name = NodeName::new(name).map_err(|e| IpcError::Name {
+        let node_name = NodeName::new(name).map_err(|source| IpcError::NodeName {
             name: name.into(),
-            detail: format!("{e:?}"),
+            source,
         })?;
         let node = NodeBuilder::new()
             .name(&node_name)
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<ipc::Service>()
-            .map_err(|e| IpcError::Node(format!("{e:?}")))?;
+            .map_err(IpcError::Node)?;
         let bus = Self {
             node,
             prefix: prefix.to_string(),
@@ -78,72 +79,32 @@ impl Bus {
 
     pub(crate) fn name_of(&self, topic: &str) -> Result<ServiceName, IpcError> {
         let full = self.service_name(topic);
-        ServiceName::new(&full).map_err(|e| IpcError::Name {
-            name: full,
-            detail: format!("{e:?}"),
+        ServiceName::new(&full).map_err(|source| IpcError::ServiceName { name: full, source })
+    }
+
+    /// Opens (or creates) the topic `topic` of payload `P` with a [`FrameHeader`] user header,
+    /// safe overflow and the sizes of `qos`.
+    pub(crate) fn service<P: Payload + ?Sized>(
+        &self,
+        topic: &str,
+        qos: &TopicQos,
+    ) -> Result<Factory<P>, IpcError> {
+        let name = self.name_of(topic)?;
+        let builder = self
+            .node
+            .service_builder(&name)
+            .publish_subscribe::<P>()
+            .user_header::<FrameHeader>()
+            .enable_safe_overflow(true)
+            .max_publishers(qos.max_publishers)
+            .max_subscribers(qos.max_subscribers)
+            .subscriber_max_buffer_size(qos.buffer_size)
+            .history_size(qos.history_size)
+            .subscriber_max_borrowed_samples(qos.max_borrowed);
+        P::open_or_create(builder).map_err(|source| IpcError::Service {
+            topic: topic.into(),
+            source,
         })
-    }
-
-    /// Opens (or creates) the slice topic `topic` of `f32` with a [`FrameHeader`].
-    pub(crate) fn slice_service(
-        &self,
-        topic: &str,
-        qos: &TopicQos,
-    ) -> Result<
-        iceoryx2::service::port_factory::publish_subscribe::PortFactory<
-            ipc::Service,
-            [f32],
-            FrameHeader,
-        >,
-        IpcError,
-    > {
-        let name = self.name_of(topic)?;
-        self.node
-            .service_builder(&name)
-            .publish_subscribe::<[f32]>()
-            .user_header::<FrameHeader>()
-            .enable_safe_overflow(true)
-            .max_publishers(qos.max_publishers)
-            .max_subscribers(qos.max_subscribers)
-            .subscriber_max_buffer_size(qos.buffer_size)
-            .history_size(qos.history_size)
-            .subscriber_max_borrowed_samples(qos.max_borrowed)
-            .open_or_create()
-            .map_err(|e| IpcError::Service {
-                topic: topic.into(),
-                detail: format!("{e:?}"),
-            })
-    }
-
-    /// Opens (or creates) the fixed-size topic `topic` of `T` with a [`FrameHeader`].
-    pub(crate) fn fixed_service<T: std::fmt::Debug + ZeroCopySend + 'static>(
-        &self,
-        topic: &str,
-        qos: &TopicQos,
-    ) -> Result<
-        iceoryx2::service::port_factory::publish_subscribe::PortFactory<
-            ipc::Service,
-            T,
-            FrameHeader,
-        >,
-        IpcError,
-    > {
-        let name = self.name_of(topic)?;
-        self.node
-            .service_builder(&name)
-            .publish_subscribe::<T>()
-            .user_header::<FrameHeader>()
-            .enable_safe_overflow(true)
-            .max_publishers(qos.max_publishers)
-            .max_subscribers(qos.max_subscribers)
-            .subscriber_max_buffer_size(qos.buffer_size)
-            .history_size(qos.history_size)
-            .subscriber_max_borrowed_samples(qos.max_borrowed)
-            .open_or_create()
-            .map_err(|e| IpcError::Service {
-                topic: topic.into(),
-                detail: format!("{e:?}"),
-            })
     }
 
     /// Opens (or creates) the event service that wakes the subscribers of `topic`.
@@ -159,9 +120,9 @@ impl Bus {
             .max_notifiers(qos.max_publishers)
             .max_listeners(qos.max_subscribers)
             .open_or_create()
-            .map_err(|e| IpcError::Service {
+            .map_err(|source| IpcError::EventService {
                 topic: topic.into(),
-                detail: format!("event: {e:?}"),
+                source,
             })
     }
 }
@@ -178,9 +139,9 @@ pub fn services_with_prefix(prefix: &str) -> Result<Vec<String>, IpcError> {
         }
         CallbackProgression::Continue
     })
-    .map_err(|e| IpcError::Service {
-        topic: prefix.into(),
-        detail: format!("list: {e:?}"),
+    .map_err(|source| IpcError::List {
+        prefix: prefix.into(),
+        source,
     })?;
     names.sort();
     Ok(names)

@@ -3,12 +3,12 @@
 use std::fmt::Debug;
 
 use iceoryx2::port::notifier::Notifier;
-use iceoryx2::port::publisher::Publisher;
 use iceoryx2::prelude::*;
 use iceoryx2::sample_mut::SampleMut;
+use iceoryx2::service::port_factory::publisher::PortFactoryPublisher;
 use velofcn_msgs::FrameHeader;
 
-use crate::{Bus, IpcError, TopicQos};
+use crate::{Bus, IpcError, Payload, PortError, TopicQos};
 
 /// What a publisher counted since it was created.
 #[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
@@ -21,16 +21,21 @@ pub struct PublishStats {
     pub failed: u64,
 }
 
-/// A loaned map sample: zero-initialised in shared memory, to be filled in place and handed
-/// back to [`MapPublisher::send`].
-pub struct MapLoan {
-    sample: SampleMut<ipc::Service, [f32], FrameHeader>,
+/// A loaned sample in shared memory, to be filled in place and handed back to
+/// [`Publisher::send`].
+pub struct Loan<P: Payload + ?Sized> {
+    sample: SampleMut<ipc::Service, P, FrameHeader>,
 }
 
-impl MapLoan {
+/// A loaned map sample (`[f32]`).
+pub type MapLoan = Loan<[f32]>;
+/// A loaned fixed-size sample, default-initialised.
+pub type ObjectLoan<T> = Loan<T>;
+
+impl<P: Payload + ?Sized> Loan<P> {
     /// The payload, in shared memory.
-    pub fn payload_mut(&mut self) -> &mut [f32] {
-        self.sample.payload_mut()
+    pub fn payload_mut(&mut self) -> &mut P {
+        P::payload_mut(&mut self.sample)
     }
 
     /// The user header, in shared memory.
@@ -39,62 +44,128 @@ impl MapLoan {
     }
 
     /// Both at once (the payload and the header live in the same chunk).
-    pub fn parts_mut(&mut self) -> (&mut FrameHeader, &mut [f32]) {
+    pub fn parts_mut(&mut self) -> (&mut FrameHeader, &mut P) {
         let header: *mut FrameHeader = self.sample.user_header_mut();
         // SAFETY: the user header and the payload are disjoint regions of the chunk;
         // iceoryx2 only offers them through two `&mut self` methods.
-        (unsafe { &mut *header }, self.sample.payload_mut())
+        (unsafe { &mut *header }, P::payload_mut(&mut self.sample))
     }
 }
 
-/// Publisher of a slice topic (`velofcn/point_map`, `velofcn/box_map`): fixed length
-/// `planes * rows * cols`, static allocation sized by [`TopicQos::data_segment_bytes`].
-pub struct MapPublisher {
+/// Publisher of one topic of payload `P`: the map topics (`velofcn/point_map`,
+/// `velofcn/box_map`, [`MapPublisher`]: fixed length `planes * rows * cols`, static allocation
+/// sized by [`TopicQos::data_segment_bytes`]) and the fixed-size ones (`velofcn/detections`,
+/// `velofcn/tracks`, [`ObjectPublisher`]). It never blocks: a full subscriber queue loses its
+/// oldest sample.
+pub struct Publisher<P: Payload + ?Sized> {
     topic: String,
     len: usize,
-    publisher: Publisher<ipc::Service, [f32], FrameHeader>,
+    publisher: iceoryx2::port::publisher::Publisher<ipc::Service, P, FrameHeader>,
     notifier: Notifier<ipc::Service>,
     stats: PublishStats,
 }
 
-impl Debug for MapPublisher {
+/// Publisher of a map topic.
+pub type MapPublisher = Publisher<[f32]>;
+/// Publisher of a fixed-size topic.
+pub type ObjectPublisher<T> = Publisher<T>;
+
+impl<P: Payload + ?Sized> Debug for Publisher<P> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("MapPublisher")
+        f.debug_struct("Publisher")
             .field("topic", &self.topic)
             .field("len", &self.len)
+            .field("stats", &self.stats)
             .finish()
     }
 }
 
-impl MapPublisher {
-    /// Opens `topic` and a publisher for payloads of exactly `len` `f32`.
-    pub fn new(bus: &Bus, topic: &str, len: usize, qos: &TopicQos) -> Result<Self, IpcError> {
-        let service = bus.slice_service(topic, qos)?;
-        let publisher = service
-            .publisher_builder()
-            .initial_max_slice_len(len)
-            .allocation_strategy(AllocationStrategy::Static)
+type Builder<'a, P> = PortFactoryPublisher<'a, ipc::Service, P, FrameHeader>;
+
+impl<P: Payload + ?Sized> Publisher<P> {
+    /// Opens `topic`, a publisher on it (configured further by `build`) and its notifier.
+    fn open(
+        bus: &Bus,
+        topic: &str,
+        len: usize,
+        qos: &TopicQos,
+        build: impl FnOnce(Builder<'_, P>) -> Builder<'_, P>,
+    ) -> Result<Self, IpcError> {
+        let port = |port, source: PortError| IpcError::Port {
+            topic: topic.into(),
+            port,
+            source,
+        };
+        let service = bus.service::<P>(topic, qos)?;
+        let publisher = build(service.publisher_builder())
             .max_loaned_samples(qos.max_loaned)
             .backpressure_strategy(BackpressureStrategy::DiscardData)
             .create()
-            .map_err(|e| IpcError::Port {
-                topic: topic.into(),
-                detail: format!("{e:?}"),
-            })?;
+            .map_err(|e| port("publisher", e.into()))?;
         let notifier = bus
             .event_service(topic, qos)?
             .notifier_builder()
             .create()
-            .map_err(|e| IpcError::Port {
-                topic: topic.into(),
-                detail: format!("notifier: {e:?}"),
-            })?;
+            .map_err(|e| port("notifier", e.into()))?;
         Ok(Self {
             topic: topic.into(),
             len,
             publisher,
             notifier,
             stats: PublishStats::default(),
+        })
+    }
+
+    /// Sends a filled loan and wakes the subscribers; returns how many received it. A failed
+    /// send is counted in [`PublishStats::failed`].
+    pub fn send(&mut self, loan: Loan<P>) -> Result<usize, IpcError> {
+        match loan.sample.send() {
+            Ok(n) => {
+                self.stats.published += 1;
+                if n == 0 {
+                    self.stats.undelivered += 1;
+                }
+                if let Err(e) = self.notifier.notify() {
+                    tracing::warn!(topic = %self.topic, error = ?e, "notify failed");
+                }
+                Ok(n)
+            }
+            Err(source) => {
+                self.stats.failed += 1;
+                Err(IpcError::Send {
+                    topic: self.topic.clone(),
+                    source,
+                })
+            }
+        }
+    }
+
+    /// The topic's name (without prefix).
+    pub fn topic(&self) -> &str {
+        &self.topic
+    }
+
+    /// The counters.
+    pub fn stats(&self) -> PublishStats {
+        self.stats
+    }
+
+    /// Counts a failed loan and names the topic in the error.
+    fn loan_failed(&mut self, source: iceoryx2::port::LoanError) -> IpcError {
+        self.stats.failed += 1;
+        IpcError::Loan {
+            topic: self.topic.clone(),
+            source,
+        }
+    }
+}
+
+impl Publisher<[f32]> {
+    /// Opens the map topic `topic` and a publisher for payloads of exactly `len` `f32`.
+    pub fn new(bus: &Bus, topic: &str, len: usize, qos: &TopicQos) -> Result<Self, IpcError> {
+        Self::open(bus, topic, len, qos, |b| {
+            b.initial_max_slice_len(len)
+                .allocation_strategy(AllocationStrategy::Static)
         })
     }
 
@@ -117,11 +188,11 @@ impl MapPublisher {
                     v.write(0.0);
                 }
                 // SAFETY: every element was written just above.
-                Ok(MapLoan {
+                Ok(Loan {
                     sample: unsafe { s.assume_init() },
                 })
             }
-            Err(e) => Err(loan_failed(&self.topic, &mut self.stats, e)),
+            Err(e) => Err(self.loan_failed(e)),
         }
     }
 
@@ -136,140 +207,25 @@ impl MapPublisher {
             // (POSIX shm): the kernel zero-fills its pages when the segment is created, and every
             // later byte was written by a publisher, so the memory is initialised; `f32` has no
             // invalid bit patterns, so every element is a valid `f32`.
-            Ok(s) => Ok(MapLoan {
+            Ok(s) => Ok(Loan {
                 sample: unsafe { s.assume_init() },
             }),
-            Err(e) => Err(loan_failed(&self.topic, &mut self.stats, e)),
-        }
-    }
-
-    /// Sends a filled loan and wakes the subscribers; returns how many received it.
-    pub fn send(&mut self, loan: MapLoan) -> Result<usize, IpcError> {
-        let n = send_and_notify(
-            &self.topic,
-            loan.sample.send(),
-            &self.notifier,
-            &mut self.stats,
-        )?;
-        Ok(n)
-    }
-
-    /// The counters.
-    pub fn stats(&self) -> PublishStats {
-        self.stats
-    }
-}
-
-/// Counts a failed loan and names the topic in the error.
-fn loan_failed(topic: &str, stats: &mut PublishStats, e: impl std::fmt::Debug) -> IpcError {
-    stats.failed += 1;
-    IpcError::Loan {
-        topic: topic.to_string(),
-        detail: format!("{e:?}"),
-    }
-}
-
-fn send_and_notify(
-    topic: &str,
-    sent: Result<usize, iceoryx2::port::SendError>,
-    notifier: &Notifier<ipc::Service>,
-    stats: &mut PublishStats,
-) -> Result<usize, IpcError> {
-    match sent {
-        Ok(n) => {
-            stats.published += 1;
-            if n == 0 {
-                stats.undelivered += 1;
-            }
-            if let Err(e) = notifier.notify() {
-                tracing::warn!(topic, error = ?e, "notify failed");
-            }
-            Ok(n)
-        }
-        Err(e) => {
-            stats.failed += 1;
-            Err(IpcError::Send {
-                topic: topic.into(),
-                detail: format!("{e:?}"),
-            })
+            Err(e) => Err(self.loan_failed(e)),
         }
     }
 }
 
-/// A loaned fixed-size sample, default-initialised in shared memory.
-pub struct ObjectLoan<T: Debug + ZeroCopySend + 'static> {
-    sample: SampleMut<ipc::Service, T, FrameHeader>,
-}
-
-impl<T: Debug + ZeroCopySend + 'static> ObjectLoan<T> {
-    /// The payload, in shared memory.
-    pub fn payload_mut(&mut self) -> &mut T {
-        self.sample.payload_mut()
-    }
-
-    /// The user header, in shared memory.
-    pub fn header_mut(&mut self) -> &mut FrameHeader {
-        self.sample.user_header_mut()
-    }
-}
-
-/// Publisher of a fixed-size topic (`velofcn/detections`, `velofcn/tracks`).
-pub struct ObjectPublisher<T: Debug + ZeroCopySend + 'static> {
-    topic: String,
-    publisher: Publisher<ipc::Service, T, FrameHeader>,
-    notifier: Notifier<ipc::Service>,
-    stats: PublishStats,
-}
-
-impl<T: Debug + Default + ZeroCopySend + 'static> ObjectPublisher<T> {
-    /// Opens `topic` and a publisher on it.
+impl<T: Debug + Default + ZeroCopySend + 'static> Publisher<T> {
+    /// Opens the fixed-size topic `topic` and a publisher on it.
     pub fn new(bus: &Bus, topic: &str, qos: &TopicQos) -> Result<Self, IpcError> {
-        let service = bus.fixed_service::<T>(topic, qos)?;
-        let publisher = service
-            .publisher_builder()
-            .max_loaned_samples(qos.max_loaned)
-            .backpressure_strategy(BackpressureStrategy::DiscardData)
-            .create()
-            .map_err(|e| IpcError::Port {
-                topic: topic.into(),
-                detail: format!("{e:?}"),
-            })?;
-        let notifier = bus
-            .event_service(topic, qos)?
-            .notifier_builder()
-            .create()
-            .map_err(|e| IpcError::Port {
-                topic: topic.into(),
-                detail: format!("notifier: {e:?}"),
-            })?;
-        Ok(Self {
-            topic: topic.into(),
-            publisher,
-            notifier,
-            stats: PublishStats::default(),
-        })
+        Self::open(bus, topic, 1, qos, |b| b)
     }
 
-    /// Loans a default-initialised sample.
+    /// Loans a default-initialised sample. A failure is counted in [`PublishStats::failed`].
     pub fn loan(&mut self) -> Result<ObjectLoan<T>, IpcError> {
         match self.publisher.loan() {
-            Ok(sample) => Ok(ObjectLoan { sample }),
-            Err(e) => Err(loan_failed(&self.topic, &mut self.stats, e)),
+            Ok(sample) => Ok(Loan { sample }),
+            Err(e) => Err(self.loan_failed(e)),
         }
-    }
-
-    /// Sends a filled loan and wakes the subscribers; returns how many received it.
-    pub fn send(&mut self, loan: ObjectLoan<T>) -> Result<usize, IpcError> {
-        send_and_notify(
-            &self.topic,
-            loan.sample.send(),
-            &self.notifier,
-            &mut self.stats,
-        )
-    }
-
-    /// The counters.
-    pub fn stats(&self) -> PublishStats {
-        self.stats
     }
 }

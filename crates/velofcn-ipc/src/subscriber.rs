@@ -3,12 +3,11 @@
 use std::fmt::Debug;
 
 use iceoryx2::port::listener::Listener;
-use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use iceoryx2::sample::Sample;
-use velofcn_msgs::{FrameHeader, SCHEMA_VERSION, check_map};
+use velofcn_msgs::FrameHeader;
 
-use crate::{Bus, IpcError, TopicQos};
+use crate::{Bus, IpcError, Payload, PortError, TopicQos};
 
 /// What a subscriber counted since it was created.
 #[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
@@ -46,64 +45,91 @@ pub trait Wakeable {
     fn listener(&self) -> &Listener<ipc::Service>;
 }
 
-/// A received map sample, checked against its header, read in place in shared memory.
-pub struct MapSample {
-    sample: Sample<ipc::Service, [f32], FrameHeader>,
+/// A received sample, checked against its header, read in place in shared memory.
+pub struct Received<P: Payload + ?Sized> {
+    sample: Sample<ipc::Service, P, FrameHeader>,
 }
 
-impl MapSample {
+/// A received map sample (`planes * rows * cols` f32, checked).
+pub type MapSample = Received<[f32]>;
+/// A received fixed-size sample.
+pub type ObjectSample<T> = Received<T>;
+
+impl<P: Payload + ?Sized> Debug for Received<P> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Received")
+            .field("header", self.header())
+            .finish_non_exhaustive()
+    }
+}
+
+impl<P: Payload + ?Sized> Received<P> {
     /// The frame header.
     pub fn header(&self) -> &FrameHeader {
         self.sample.user_header()
     }
 
-    /// The payload (`planes * rows * cols` f32, checked).
+    /// The payload, checked against the header.
+    pub fn payload(&self) -> &P {
+        P::payload(&self.sample)
+    }
+}
+
+impl Received<[f32]> {
+    /// The map's floats (`planes * rows * cols`, checked); the same as [`Received::payload`].
     pub fn data(&self) -> &[f32] {
         self.sample.payload()
     }
 }
 
-/// Subscriber of a slice topic; rejects samples whose header does not describe the payload.
-pub struct MapSubscriber {
+/// Subscriber of one topic of payload `P`; rejects (and counts) samples whose header does not
+/// describe the payload: another schema version, or for a map, other planes or dimensions
+/// than the payload holds.
+pub struct Subscriber<P: Payload + ?Sized> {
     topic: String,
-    planes: usize,
-    subscriber: Subscriber<ipc::Service, [f32], FrameHeader>,
+    expect: P::Expect,
+    subscriber: iceoryx2::port::subscriber::Subscriber<ipc::Service, P, FrameHeader>,
     listener: Listener<ipc::Service>,
     stats: ReceiveStats,
 }
 
-impl Debug for MapSubscriber {
+/// Subscriber of a map topic.
+pub type MapSubscriber = Subscriber<[f32]>;
+/// Subscriber of a fixed-size topic.
+pub type ObjectSubscriber<T> = Subscriber<T>;
+
+impl<P: Payload + ?Sized> Debug for Subscriber<P> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("MapSubscriber")
+        f.debug_struct("Subscriber")
             .field("topic", &self.topic)
             .field("stats", &self.stats)
             .finish()
     }
 }
 
-impl MapSubscriber {
-    /// Opens `topic` (payloads of `planes` planes) and subscribes with the topic's buffer size.
-    pub fn new(bus: &Bus, topic: &str, planes: usize, qos: &TopicQos) -> Result<Self, IpcError> {
+impl<P: Payload + ?Sized> Subscriber<P> {
+    /// Opens `topic` and subscribes with the topic's buffer size; `expect` is what every sample
+    /// is checked against (see [`Payload::Expect`]).
+    fn open(bus: &Bus, topic: &str, expect: P::Expect, qos: &TopicQos) -> Result<Self, IpcError> {
+        let port = |port, source: PortError| IpcError::Port {
+            topic: topic.into(),
+            port,
+            source,
+        };
         let subscriber = bus
-            .slice_service(topic, qos)?
+            .service::<P>(topic, qos)?
             .subscriber_builder()
             .buffer_size(qos.buffer_size)
             .create()
-            .map_err(|e| IpcError::Port {
-                topic: topic.into(),
-                detail: format!("{e:?}"),
-            })?;
+            .map_err(|e| port("subscriber", e.into()))?;
         let listener = bus
             .event_service(topic, qos)?
             .listener_builder()
             .create()
-            .map_err(|e| IpcError::Port {
-                topic: topic.into(),
-                detail: format!("listener: {e:?}"),
-            })?;
+            .map_err(|e| port("listener", e.into()))?;
         Ok(Self {
             topic: topic.into(),
-            planes,
+            expect,
             subscriber,
             listener,
             stats: ReceiveStats::default(),
@@ -112,19 +138,19 @@ impl MapSubscriber {
 
     /// The next valid sample, or `None` when the queue is empty. Malformed samples are counted
     /// in [`ReceiveStats::rejected`], logged and skipped.
-    pub fn receive(&mut self) -> Result<Option<MapSample>, IpcError> {
+    pub fn receive(&mut self) -> Result<Option<Received<P>>, IpcError> {
         loop {
-            let sample = self.subscriber.receive().map_err(|e| IpcError::Receive {
+            let sample = P::receive(&self.subscriber).map_err(|source| IpcError::Receive {
                 topic: self.topic.clone(),
-                detail: format!("{e:?}"),
+                source,
             })?;
             let Some(sample) = sample else {
                 return Ok(None);
             };
-            match check_map(sample.user_header(), sample.payload().len(), self.planes) {
-                Ok(_) => {
+            match P::check(sample.user_header(), P::payload(&sample), self.expect) {
+                Ok(()) => {
                     self.stats.observe(sample.user_header().seq);
-                    return Ok(Some(MapSample { sample }));
+                    return Ok(Some(Received { sample }));
                 }
                 Err(e) => {
                     self.stats.rejected += 1;
@@ -134,97 +160,32 @@ impl MapSubscriber {
         }
     }
 
+    /// The topic's name (without prefix).
+    pub fn topic(&self) -> &str {
+        &self.topic
+    }
+
     /// The counters.
     pub fn stats(&self) -> ReceiveStats {
         self.stats
     }
 }
 
-impl Wakeable for MapSubscriber {
-    fn listener(&self) -> &Listener<ipc::Service> {
-        &self.listener
+impl Subscriber<[f32]> {
+    /// Opens the map topic `topic` (payloads of `planes` planes).
+    pub fn new(bus: &Bus, topic: &str, planes: usize, qos: &TopicQos) -> Result<Self, IpcError> {
+        Self::open(bus, topic, planes, qos)
     }
 }
 
-/// A received fixed-size sample, read in place.
-pub struct ObjectSample<T: Debug + ZeroCopySend + 'static> {
-    sample: Sample<ipc::Service, T, FrameHeader>,
-}
-
-impl<T: Debug + ZeroCopySend + 'static> ObjectSample<T> {
-    /// The frame header.
-    pub fn header(&self) -> &FrameHeader {
-        self.sample.user_header()
-    }
-
-    /// The payload.
-    pub fn payload(&self) -> &T {
-        self.sample.payload()
-    }
-}
-
-/// Subscriber of a fixed-size topic.
-pub struct ObjectSubscriber<T: Debug + ZeroCopySend + 'static> {
-    topic: String,
-    subscriber: Subscriber<ipc::Service, T, FrameHeader>,
-    listener: Listener<ipc::Service>,
-    stats: ReceiveStats,
-}
-
-impl<T: Debug + ZeroCopySend + 'static> ObjectSubscriber<T> {
-    /// Opens `topic` and subscribes with the topic's buffer size.
+impl<T: Debug + Default + ZeroCopySend + 'static> Subscriber<T> {
+    /// Opens the fixed-size topic `topic`.
     pub fn new(bus: &Bus, topic: &str, qos: &TopicQos) -> Result<Self, IpcError> {
-        let subscriber = bus
-            .fixed_service::<T>(topic, qos)?
-            .subscriber_builder()
-            .buffer_size(qos.buffer_size)
-            .create()
-            .map_err(|e| IpcError::Port {
-                topic: topic.into(),
-                detail: format!("{e:?}"),
-            })?;
-        let listener = bus
-            .event_service(topic, qos)?
-            .listener_builder()
-            .create()
-            .map_err(|e| IpcError::Port {
-                topic: topic.into(),
-                detail: format!("listener: {e:?}"),
-            })?;
-        Ok(Self {
-            topic: topic.into(),
-            subscriber,
-            listener,
-            stats: ReceiveStats::default(),
-        })
-    }
-
-    /// The next sample of the current schema version, or `None` when the queue is empty.
-    pub fn receive(&mut self) -> Result<Option<ObjectSample<T>>, IpcError> {
-        loop {
-            let sample = self.subscriber.receive().map_err(|e| IpcError::Receive {
-                topic: self.topic.clone(),
-                detail: format!("{e:?}"),
-            })?;
-            let Some(sample) = sample else {
-                return Ok(None);
-            };
-            if sample.user_header().schema_version == SCHEMA_VERSION {
-                self.stats.observe(sample.user_header().seq);
-                return Ok(Some(ObjectSample { sample }));
-            }
-            self.stats.rejected += 1;
-            tracing::warn!(topic = %self.topic, version = sample.user_header().schema_version, "rejected sample");
-        }
-    }
-
-    /// The counters.
-    pub fn stats(&self) -> ReceiveStats {
-        self.stats
+        Self::open(bus, topic, (), qos)
     }
 }
 
-impl<T: Debug + ZeroCopySend + 'static> Wakeable for ObjectSubscriber<T> {
+impl<P: Payload + ?Sized> Wakeable for Subscriber<P> {
     fn listener(&self) -> &Listener<ipc::Service> {
         &self.listener
     }

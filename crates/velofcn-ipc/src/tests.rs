@@ -118,7 +118,7 @@ fn inconsistent_foreign_sample_is_rejected_and_counted() {
     let b = Bus::new("b", &p).unwrap();
     let mut sub = MapSubscriber::new(&b, topics::POINT_MAP, POINT_MAP_PLANES, &qos).unwrap();
     // A foreign publisher on the same service, written against iceoryx2 directly.
-    let service = a.slice_service(topics::POINT_MAP, &qos).unwrap();
+    let service = a.service::<[f32]>(topics::POINT_MAP, &qos).unwrap();
     let foreign = service
         .publisher_builder()
         .initial_max_slice_len(1000)

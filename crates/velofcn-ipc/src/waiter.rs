@@ -4,7 +4,7 @@ use std::time::Duration;
 
 use iceoryx2::prelude::*;
 
-use crate::{IpcError, Wakeable};
+use crate::{IpcError, WaitSetError, Wakeable};
 
 /// A WaitSet with signal handling disabled (the process's `ctrlc` handler owns Ctrl-C; a
 /// bounded timeout lets the caller look at its stop flag).
@@ -24,7 +24,7 @@ impl Waiter {
         let waitset = WaitSetBuilder::new()
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<ipc::Service>()
-            .map_err(|e| IpcError::WaitSet(format!("{e:?}")))?;
+            .map_err(|e| IpcError::WaitSet(WaitSetError::Create(e)))?;
         Ok(Self { waitset })
     }
 
@@ -55,7 +55,7 @@ impl Waiter {
             guards.push(
                 self.waitset
                     .attach_notification(s.listener())
-                    .map_err(|e| IpcError::WaitSet(format!("attach: {e:?}")))?,
+                    .map_err(|e| IpcError::WaitSet(WaitSetError::Attach(e)))?,
             );
         }
         self.waitset
@@ -70,13 +70,13 @@ impl Waiter {
                 },
                 timeout,
             )
-            .map_err(|e| IpcError::WaitSet(format!("wait: {e:?}")))?;
+            .map_err(|e| IpcError::WaitSet(WaitSetError::Run(e)))?;
         drop(guards);
         for (s, w) in sources.iter().zip(woke.iter()) {
             if *w {
                 s.listener()
                     .try_wait(|_| {})
-                    .map_err(|e| IpcError::WaitSet(format!("drain: {e:?}")))?;
+                    .map_err(|e| IpcError::WaitSet(WaitSetError::Drain(e)))?;
             }
         }
         Ok(())
