@@ -122,11 +122,7 @@ impl Proc {
 
     /// Sends `sig`.
     pub fn signal(&self, sig: i32) {
-        unsafe extern "C" {
-            fn kill(pid: i32, sig: i32) -> i32;
-        }
-        // SAFETY: a syscall on our own child's pid.
-        unsafe { kill(self.child.id() as i32, sig) };
+        velofcn_trace::process::signal(self.child.id(), sig);
     }
 
     /// Waits up to `timeout` for the exit; `None` if still running.
@@ -224,15 +220,16 @@ impl Tap {
     }
 }
 
-/// Checks a service binary's command line: `--help` explains `--config`, and a missing config file is an error
+/// Checks a service binary's command line: `--help` says what the stage does (`purpose`) and explains `--config`, and a missing config file is an error
 /// that names the file. Each service package calls this from its own integration test, which also makes
 /// `cargo test --workspace` build the binary that the cross-process tests start.
-pub fn check_service_cli(exe: &str) {
+pub fn check_service_cli(exe: &str, purpose: &str) {
     let out = Command::new(exe).arg("--help").output();
     let out = out.unwrap_or_else(|e| panic!("{exe}: {e}"));
     assert!(out.status.success());
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains("--config"), "{text}");
+    assert!(text.contains(purpose), "{exe} --help does not say {purpose:?}: {text}");
     let missing = "/nonexistent/velofcn.toml";
     let out = Command::new(exe).args(["--config", missing]).output();
     let out = out.unwrap_or_else(|e| panic!("{exe}: {e}"));

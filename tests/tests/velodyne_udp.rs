@@ -8,8 +8,8 @@ use std::time::{Duration, Instant};
 
 use velofcn_geom::Projector;
 use velofcn_ipc::{Bus, MapSubscriber, Waiter};
-use velofcn_msgs::{POINT_MAP_PLANES, PointPlane, topics};
-use velofcn_service::PipelineConfig;
+use velofcn_msgs::{POINT_MAP_PLANES, Plane, topics};
+use velofcn_config::PipelineConfig;
 use velofcn_tests::*;
 use velofcn_velodyne::net::{Link, udp_datagram};
 use velofcn_velodyne::{Calibration, DATA_PORT, Pace, PcapSource, ScanSource};
@@ -40,7 +40,7 @@ fn reference_filled(projector: &Projector) -> Vec<usize> {
 }
 
 fn filled(map: &[f32], n: usize) -> usize {
-    let m = PointPlane::Mask as usize;
+    let m = Plane::Mask.index();
     map[m * n..(m + 1) * n]
         .iter()
         .filter(|&&v| v == 1.0)

@@ -6,6 +6,7 @@ use std::sync::atomic::Ordering;
 use std::time::Duration;
 
 use anyhow::Result;
+use velofcn_config::{Overrides, PipelineConfig};
 use velofcn_ipc::{Bus, ObjectSubscriber, Waiter};
 use velofcn_msgs::{Detections, topics};
 use velofcn_trace::{LatencyRecorder, monotonic_ns};
@@ -31,16 +32,25 @@ pub struct Args {
 
 /// `velofcn demo`.
 pub fn run(a: Args) -> Result<()> {
-    let stop = crate::launch::stop_flag()?;
+    let stop = velofcn_trace::stop_flag()?;
     let prefix = format!("velofcn_demo_{}/", std::process::id());
     let la = LaunchArgs {
         config: a.config.clone(),
-        prefix: Some(prefix.clone()),
-        frames: Some(a.frames),
-        rate: a.rate,
+        overrides: Overrides {
+            prefix: Some(prefix.clone()),
+            frames: Some(a.frames),
+            rate: a.rate,
+            ..Overrides::default()
+        },
         bin_dir: None,
     };
-    let cfg = velofcn_service::PipelineConfig::load(&a.config)?;
+    let (cfg, found) = PipelineConfig::find_and_load(&a.config)?;
+    eprintln!(
+        "config {} (from the {}), model {}",
+        found.path.display(),
+        found.from,
+        cfg.model.path.display()
+    );
     // Subscribe before the pipeline starts so that frame 0 is seen.
     let bus = Bus::new("velofcn_demo", &prefix)?;
     let mut sub =

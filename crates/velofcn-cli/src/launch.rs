@@ -3,28 +3,22 @@
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus};
-use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
-use velofcn_service::{PipelineConfig, RestartPolicy};
+use velofcn_config::{Overrides, PipelineConfig, RestartPolicy};
+use velofcn_trace::process::{SIGINT, signal};
 
 /// Start the pipeline's three processes and supervise them.
 #[derive(Debug, Clone, clap::Args)]
 pub struct Args {
-    /// Pipeline config.
+    /// Pipeline config (the working folder's, else the installation's).
     #[arg(default_value = "config/pipeline.toml")]
     pub config: PathBuf,
-    /// Service-name prefix (overrides `ipc.prefix`).
-    #[arg(long)]
-    pub prefix: Option<String>,
-    /// Frames for ingest to publish (overrides `source.frames`).
-    #[arg(long)]
-    pub frames: Option<u64>,
-    /// Ingest rate in Hz, 0 = as fast as possible (overrides `source.rate_hz`).
-    #[arg(long)]
-    pub rate: Option<f64>,
+    /// Values that replace the config's, passed on to every stage.
+    #[command(flatten)]
+    pub overrides: Overrides,
     /// Directory of the service binaries (default: beside this executable).
     #[arg(long)]
     pub bin_dir: Option<PathBuf>,
@@ -49,33 +43,18 @@ pub struct Launcher {
     config: PipelineConfig,
 }
 
-fn send_signal(child: &Child, sig: i32) {
-    unsafe extern "C" {
-        fn kill(pid: i32, sig: i32) -> i32;
-    }
-    // SAFETY: plain syscall on our own child's pid.
-    unsafe { kill(child.id() as i32, sig) };
-}
-
-const SIGINT: i32 = 2;
-
 impl Launcher {
     /// Spawns the three processes with `config` and overrides.
     pub fn start(a: &Args) -> Result<Self> {
-        let mut config = PipelineConfig::load(&a.config)?;
-        let mut args = vec!["--config".to_string(), a.config.display().to_string()];
-        if let Some(p) = &a.prefix {
-            args.extend(["--prefix".into(), p.clone()]);
-            config.ipc.prefix = p.clone();
-        }
-        if let Some(f) = a.frames {
-            args.extend(["--frames".into(), f.to_string()]);
-            config.source.frames = f;
-        }
-        if let Some(r) = a.rate {
-            args.extend(["--rate".into(), r.to_string()]);
-            config.source.rate_hz = r;
-        }
+        let (mut config, found) = PipelineConfig::find_and_load(&a.config)?;
+        let mut overrides = a.overrides.clone();
+        // The stages get the paths as found here, so that they need not search again.
+        overrides.model.get_or_insert_with(|| config.model.path.clone());
+        overrides.apply(&mut config).map_err(anyhow::Error::msg)?;
+        tracing::info!(config = %found.path.display(), from = found.from, model = %config.model.path.display(), "pipeline config");
+        let config_path = std::path::absolute(&found.path).unwrap_or(found.path);
+        let mut args = vec!["--config".to_string(), config_path.display().to_string()];
+        args.extend(overrides.to_args());
         let bin_dir = match &a.bin_dir {
             Some(d) => d.clone(),
             None => std::env::current_exe()?
@@ -192,7 +171,7 @@ impl Launcher {
     pub fn stop(&mut self) {
         for p in &self.procs {
             if let Some(c) = &p.child {
-                send_signal(c, SIGINT);
+                signal(c.id(), SIGINT);
             }
         }
         let deadline = Instant::now() + Duration::from_millis(self.config.launch.stop_timeout_ms);
@@ -226,17 +205,9 @@ impl Drop for Launcher {
     }
 }
 
-/// Installs the Ctrl-C handler of the `velofcn` process (ctrlc owns SIGINT/SIGTERM).
-pub fn stop_flag() -> Result<Arc<AtomicBool>> {
-    let stop = Arc::new(AtomicBool::new(false));
-    let s = stop.clone();
-    ctrlc::set_handler(move || s.store(true, Ordering::SeqCst))?;
-    Ok(stop)
-}
-
 /// `velofcn launch`.
 pub fn run(a: Args) -> Result<()> {
-    let stop = stop_flag()?;
+    let stop = velofcn_trace::stop_flag()?;
     let mut l = Launcher::start(&a)?;
     tracing::info!(pids = ?l.pids(), config = %Path::new(&a.config).display(), "pipeline running; Ctrl-C stops it");
     l.supervise(&stop)

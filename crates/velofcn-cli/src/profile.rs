@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 use anyhow::Result;
 use velofcn_ipc::{Bus, ObjectSubscriber, TopicQos, Waiter};
 use velofcn_msgs::{FrameHeader, Tracks, topics};
-use velofcn_service::PipelineConfig;
+use velofcn_config::PipelineConfig;
 use velofcn_trace::{LatencyRecorder, LatencyReport, monotonic_ns};
 
 /// Report the pipeline's latencies.
@@ -81,8 +81,8 @@ pub fn finish(report: &LatencyReport, json: Option<&PathBuf>) -> Result<()> {
 
 /// `velofcn profile`.
 pub fn run(a: Args) -> Result<()> {
-    let stop = crate::launch::stop_flag()?;
-    let mut c = PipelineConfig::load(&a.config)?;
+    let stop = velofcn_trace::stop_flag()?;
+    let (mut c, _) = PipelineConfig::find_and_load(&a.config)?;
     if let Some(p) = &a.prefix {
         c.ipc.prefix = p.clone();
     }

@@ -20,27 +20,16 @@ pub fn since_ns(start_ns: u64) -> Duration {
     Duration::from_nanos(monotonic_ns().saturating_sub(start_ns))
 }
 
-const CLOCK_MONOTONIC: i32 = 1;
-const CLOCK_PROCESS_CPUTIME_ID: i32 = 2;
+const CLOCK_MONOTONIC: libc::clockid_t = libc::CLOCK_MONOTONIC;
+const CLOCK_PROCESS_CPUTIME_ID: libc::clockid_t = libc::CLOCK_PROCESS_CPUTIME_ID;
 
-#[repr(C)]
-struct Timespec {
-    tv_sec: i64,
-    tv_nsec: i64,
-}
-
-unsafe extern "C" {
-    fn clock_gettime(clk_id: i32, tp: *mut Timespec) -> i32;
-}
-
-fn clock_ns(id: i32) -> u64 {
-    let mut ts = Timespec {
+fn clock_ns(id: libc::clockid_t) -> u64 {
+    let mut ts = libc::timespec {
         tv_sec: 0,
         tv_nsec: 0,
     };
-    // SAFETY: `ts` is a valid, writable timespec (64-bit Linux layout); clock ids 1 and 2
-    // exist on every Linux kernel this crate targets.
-    let rc = unsafe { clock_gettime(id, &mut ts) };
+    // SAFETY: `ts` is a valid, writable timespec; both clock ids exist on every Linux kernel.
+    let rc = unsafe { libc::clock_gettime(id, &mut ts) };
     if rc != 0 {
         return 0;
     }

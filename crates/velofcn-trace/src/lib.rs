@@ -11,8 +11,10 @@
 
 mod clock;
 mod latency;
+pub mod process;
 mod setup;
 
 pub use clock::{cpu_ns_of_pid, monotonic_ns, process_cpu_ns, since_ns};
 pub use latency::{CpuRow, LatencyRecorder, LatencyReport, LatencyRow, StageCounterRow};
+pub use process::{ProcessError, pin_to_cpus, stop_flag};
 pub use setup::{TraceError, TraceGuard, init_tracing};

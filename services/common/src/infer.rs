@@ -1,27 +1,36 @@
-//! infer: the FCN forward pass on each point map, read in place; publishes box maps.
-
-use std::time::{Duration, Instant};
+//! infer: the FCN's forward pass (Fig. 2) on each point map, read in place; the objectness
+//! and box maps are written once, straight into the loaned `velofcn/box_map` sample.
 
 use anyhow::Result;
+use velofcn_config::PipelineConfig;
 use velofcn_fcn::{Fcn, FcnConfig, InferenceContext, Par};
-use velofcn_ipc::{Bus, MapPublisher, MapSubscriber, Waiter};
-use velofcn_msgs::{
-    BOX_MAP_PLANES, POINT_MAP_PLANES, PointMapView, Stage, StageStamp, StageStats, box_map_len,
-    topics,
-};
-use velofcn_trace::{monotonic_ns, process_cpu_ns};
+use velofcn_geom::PointMapRef;
+use velofcn_ipc::Bus;
+use velofcn_msgs::{Stage, point_map};
 
-use crate::runtime::{StageEnv, setup, stopping};
+use crate::ports::{MapOutput, NewestPointMap};
+use crate::stage::{Task, Verdict, serve};
 
-/// `velofcn-infer`'s main.
-pub fn main() -> Result<()> {
-    let (env, threads) = setup("infer", |c| &c.process.infer)?;
-    run(&env, threads)
+/// The network with its preallocated context: a point map in, a box map out (2 objectness
+/// planes, then the 24 box planes of eq. 3).
+pub struct Infer {
+    fcn: Fcn,
+    ctx: InferenceContext,
+    par: Par,
+    dims: (usize, usize),
+}
+
+impl std::fmt::Debug for Infer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Infer")
+            .field("dims", &self.dims)
+            .finish_non_exhaustive()
+    }
 }
 
 /// Loads the configured model, or initialises one from the seed when the file is missing.
-pub fn load_model(env: &StageEnv) -> Result<Fcn> {
-    let m = &env.config.model;
+pub fn load_model(c: &PipelineConfig) -> Result<Fcn> {
+    let m = &c.model;
     if m.path.exists() {
         tracing::info!(path = %m.path.display(), "loading model");
         Ok(Fcn::load(&m.path)?)
@@ -31,99 +40,110 @@ pub fn load_model(env: &StageEnv) -> Result<Fcn> {
     }
 }
 
-/// The infer loop until Ctrl-C.
-pub fn run(env: &StageEnv, threads: usize) -> Result<()> {
-    let c = &env.config;
-    let (rows, cols) = (c.projection.rows, c.projection.cols);
-    let fcn = load_model(env)?;
-    let mut ctx = InferenceContext::new(fcn.config(), 1, rows, cols)?;
-    let par = if threads > 1 {
-        Par::rayon(threads)
-    } else {
-        Par::Seq
-    };
-    let bus = Bus::new("velofcn_infer", &c.ipc.prefix)?;
-    let mut sub = MapSubscriber::new(&bus, topics::POINT_MAP, POINT_MAP_PLANES, &c.ipc.point_map)?;
-    let mut publisher = MapPublisher::new(
-        &bus,
-        topics::BOX_MAP,
-        box_map_len(rows, cols),
-        &c.ipc.box_map,
-    )?;
-    let waiter = Waiter::new()?;
-    let mut woke = [false];
-    let (pid, n) = (std::process::id(), rows * cols);
-    let (mut wrong_dims, mut skipped) = (0u64, 0u64);
-    let mut last_cleanup = Instant::now();
-    tracing::info!(rows, cols, threads, "infer running");
-    while !stopping(&env.stop) {
-        waiter.wait_into(&[&sub], Duration::from_millis(100), &mut woke)?;
-        // Only the newest point map is worth inferring: older queued ones are skipped (their
-        // sequence numbers show up as gaps downstream and are counted there).
-        let mut newest = None;
-        while let Some(s) = sub.receive()? {
-            if newest.is_some() {
-                skipped += 1;
-            }
-            newest = Some(s);
-        }
-        if let Some(sample) = newest {
-            let start = monotonic_ns();
-            let _span = tracing::info_span!("infer", seq = sample.header().seq).entered();
-            let view = PointMapView::new(sample.header(), sample.data())?;
-            if view.rows() != rows || view.cols() != cols {
-                wrong_dims += 1;
-                tracing::warn!(
-                    rows = view.rows(),
-                    cols = view.cols(),
-                    wrong_dims,
-                    "point map of other dimensions than the model context: rejected"
-                );
-                continue;
-            }
-            // The network writes its outputs once, straight into the loaned sample.
-            let mut loan = match publisher.loan_for_overwrite() {
-                Ok(l) => l,
-                Err(e) => {
-                    tracing::warn!(error = %e, "frame dropped: no sample to loan");
-                    continue;
-                }
-            };
-            let (h, data) = loan.parts_mut();
-            let (objectness, boxes) = data.split_at_mut(2 * n);
-            ctx.forward_into(&fcn, view.fcn_input(), objectness, boxes, par)?;
-            *h = *sample.header();
-            h.planes = BOX_MAP_PLANES as u32;
-            let (r, p) = (sub.stats(), publisher.stats());
-            h.stats[Stage::Infer.index()] = StageStats {
-                pid,
-                generation: env.generation,
-                cpu_ns: process_cpu_ns(),
-                received: r.received,
-                dropped_in: r.dropped + skipped,
-                rejected: r.rejected + wrong_dims,
-                published: p.published + 1,
-                dropped_out: p.failed + p.undelivered,
-            };
-            h.stamps[Stage::Infer.index()] = StageStamp {
-                start_ns: start,
-                end_ns: monotonic_ns(),
-            };
-            drop(sample);
-            publisher.send(loan)?;
-        }
-        if last_cleanup.elapsed() > Duration::from_secs(1) {
-            bus.cleanup_dead_nodes();
-            last_cleanup = Instant::now();
-        }
+impl Task for Infer {
+    const STAGE: Stage = Stage::Infer;
+    type In<'a> = PointMapRef<'a>;
+    type Out<'a> = &'a mut [f32];
+
+    fn new(config: &PipelineConfig, threads: usize) -> Result<Self> {
+        let (rows, cols) = (config.projection.rows, config.projection.cols);
+        let fcn = load_model(config)?;
+        let ctx = InferenceContext::new(fcn.config(), 1, rows, cols)?;
+        let par = if threads > 1 {
+            Par::rayon(threads)
+        } else {
+            Par::Seq
+        };
+        tracing::info!(rows, cols, threads, "network ready");
+        Ok(Self {
+            fcn,
+            ctx,
+            par,
+            dims: (rows, cols),
+        })
     }
-    let (r, p) = (sub.stats(), publisher.stats());
-    tracing::info!(
-        received = r.received,
-        dropped = r.dropped,
-        rejected = r.rejected,
-        published = p.published,
-        "infer stopped"
-    );
-    Ok(())
+
+    /// Runs the network on `points`' (d, z) planes into `out` (`26 x rows x cols`). A map of
+    /// other dimensions than the context's is rejected.
+    fn process(&mut self, points: PointMapRef<'_>, out: &mut [f32]) -> Result<Verdict> {
+        if (points.rows(), points.cols()) != self.dims {
+            return Ok(Verdict::Reject(
+                "point map of other dimensions than the model context",
+            ));
+        }
+        let (objectness, boxes) = out.split_at_mut(2 * self.dims.0 * self.dims.1);
+        self.ctx
+            .forward_into(&self.fcn, points.fcn_input(), objectness, boxes, self.par)?;
+        Ok(Verdict::Publish)
+    }
+}
+
+const ABOUT: &str = "velofcn's infer stage: runs the paper's fully convolutional network on each \
+velofcn/point_map sample, read in place, and writes the objectness map and the 24-channel box \
+map in place into velofcn/box_map. Only the newest point map is inferred; older queued ones are \
+counted as dropped.";
+
+/// `velofcn-infer`'s main.
+pub fn main() -> Result<()> {
+    let open = |bus: &Bus, c: &PipelineConfig| {
+        Ok((NewestPointMap::open(bus, c)?, MapOutput::box_map(bus, c)?))
+    };
+    serve(
+        "velofcn-infer",
+        ABOUT,
+        |c| &c.process.infer,
+        open,
+        |t: &mut Infer, sample, loan| {
+            t.process(
+                point_map(sample.header(), sample.data())?,
+                loan.payload_mut(),
+            )
+        },
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use velofcn_geom::Projector;
+    use velofcn_msgs::box_map_len;
+
+    #[test]
+    fn the_box_map_is_the_networks_output_in_place() {
+        let mut c = PipelineConfig::default();
+        c.model.path = "no/such/model.safetensors".into(); // the seeded weights
+        let mut infer = Infer::new(&c, 1).unwrap();
+        let scan = velofcn_sim::Simulator::new(velofcn_sim::SimConfig::default(), 2)
+            .unwrap()
+            .frame(0)
+            .points;
+        let (map, _) = Projector::new(c.projection).unwrap().project(&scan);
+        let (rows, cols) = (map.rows, map.cols);
+        let mut out = vec![f32::NAN; box_map_len(rows, cols)];
+        assert_eq!(
+            infer.process(map.view(), &mut out).unwrap(),
+            Verdict::Publish
+        );
+
+        let fcn = load_model(&c).unwrap();
+        let mut ctx = InferenceContext::new(fcn.config(), 1, rows, cols).unwrap();
+        let want = ctx.forward(&fcn, map.view().fcn_input(), Par::Seq).unwrap();
+        let n = rows * cols;
+        assert_eq!(&out[..2 * n], want.objectness);
+        assert_eq!(&out[2 * n..], want.boxes);
+    }
+
+    #[test]
+    fn a_point_map_of_other_dimensions_is_rejected() {
+        let mut c = PipelineConfig::default();
+        c.model.path = "no/such/model.safetensors".into();
+        let mut infer = Infer::new(&c, 1).unwrap();
+        let data = vec![0.0; 6 * 32 * 256];
+        let small = PointMapRef::new(32, 256, &data).unwrap();
+        let mut out = vec![0.0; box_map_len(64, 512)];
+        assert!(matches!(
+            infer.process(small, &mut out).unwrap(),
+            Verdict::Reject(_)
+        ));
+    }
 }

@@ -1,331 +1,177 @@
-//! ingest: reads scans (simulator stream, KITTI tree, Velodyne pcap capture or live UDP
-//! sensor), projects them (eq. 1) straight into loaned `velofcn/point_map` samples. Simulator
-//! and KITTI scans are paced at `source.rate_hz`; Velodyne scans come at the capture's or the
-//! sensor's pace, one full turn per frame.
+//! ingest: reads scans (the simulator stream, a KITTI tree, a Velodyne pcap capture or a live
+//! sensor) and projects each (eq. 1) straight into a loaned `velofcn/point_map` sample.
+//! Simulator and KITTI scans are paced at `source.rate_hz`; Velodyne scans come at the
+//! capture's or the sensor's pace, one full turn per frame.
 
 use std::time::{Duration, Instant};
 
-use anyhow::{Context, Result};
+use anyhow::Result;
+use velofcn_config::PipelineConfig;
 use velofcn_geom::Projector;
-use velofcn_ipc::{Bus, MapPublisher};
-use velofcn_msgs::{
-    FrameHeader, POINT_MAP_PLANES, Stage, StageStamp, StageStats, point_map_len, topics,
-};
-use velofcn_trace::{monotonic_ns, process_cpu_ns};
-use velofcn_velodyne::{Calibration, Pace, PcapSource, ScanSource, UdpSource};
+use velofcn_ipc::Bus;
+use velofcn_msgs::{FrameHeader, POINT_MAP_PLANES, Stage};
+use velofcn_source::Source;
+use velofcn_trace::monotonic_ns;
 
-use crate::config::{PcapPace, PipelineConfig, SourceKind};
-use crate::runtime::{StageEnv, setup, stopping};
+use crate::ports::MapOutput;
+use crate::runtime::StageEnv;
+use crate::stage::{InCounts, InFrame, Input, Next, Task, Verdict, serve};
 
-enum Source {
-    Sim {
-        seq: Box<velofcn_sim::SequenceSim>,
-        frame: Box<velofcn_sim::SimFrame>,
-    },
-    Kitti {
-        dataset: velofcn_kitti::Dataset,
-        next: usize,
-        repeat: bool,
-        points: Vec<[f32; 4]>,
-    },
-    Pcap {
-        source: Box<PcapSource>,
-        path: std::path::PathBuf,
-        calib: Box<Calibration>,
-        pace: Pace,
-        repeat: bool,
-        points: Vec<[f32; 4]>,
-    },
-    Udp {
-        source: Box<UdpSource>,
-        points: Vec<[f32; 4]>,
-    },
+/// The projection of eq. (1): a scan in, a point map out.
+#[derive(Debug)]
+pub struct Ingest {
+    projector: Projector,
 }
 
-/// What [`Source::next`] gave.
-enum Next<'a> {
-    /// A scan to publish.
-    Scan(&'a [[f32; 4]]),
-    /// Nothing yet (a live source's read timeout passed): publish nothing, loop again.
-    Idle,
-    /// The end of a non-repeating source.
-    End,
-}
+impl Task for Ingest {
+    const STAGE: Stage = Stage::Ingest;
+    type In<'a> = &'a [[f32; 4]];
+    type Out<'a> = &'a mut [f32];
 
-/// How long a UDP source waits for a datagram before ingest checks its stop flag again.
-const UDP_TIMEOUT: Duration = Duration::from_millis(100);
-
-/// The next full turn of `source` as `[x, y, z, intensity / 255]` in `points` (reused: no
-/// allocation once it has grown to a scan's size). Scans that are not a whole turn (a stream's
-/// first and last) are recycled unpublished. `false`: the source gave no full scan (end of a
-/// capture, or a live source's timeout).
-fn velodyne_scan(source: &mut dyn ScanSource, points: &mut Vec<[f32; 4]>) -> Result<bool> {
-    while let Some(scan) = source.next_scan()? {
-        if !scan.full {
-            source.recycle(scan);
-            continue;
-        }
-        points.clear();
-        points.extend(
-            scan.points
-                .iter()
-                .map(|p| [p.x, p.y, p.z, p.intensity * (1.0 / 255.0)]),
-        );
-        source.recycle(scan);
-        return Ok(true);
-    }
-    Ok(false)
-}
-
-fn velodyne_calib(c: &PipelineConfig) -> Result<Calibration> {
-    let path = c
-        .source
-        .calib
-        .as_ref()
-        .context("a Velodyne source needs source.calib (or --calib FILE)")?;
-    Ok(Calibration::load(path)?)
-}
-
-impl Source {
-    fn open(c: &PipelineConfig) -> Result<Self> {
-        Ok(match c.source.kind {
-            SourceKind::Sim => {
-                let sim =
-                    velofcn_sim::Simulator::new(velofcn_sim::SimConfig::default(), c.source.seed)?;
-                Source::Sim {
-                    seq: Box::new(sim.sequence(c.source.sequence)),
-                    frame: Box::default(),
-                }
-            }
-            SourceKind::Kitti => {
-                let dir = c
-                    .source
-                    .kitti_dir
-                    .as_ref()
-                    .context("source.kind = kitti needs source.kitti_dir")?;
-                let dataset = velofcn_kitti::Dataset::open(dir)?;
-                anyhow::ensure!(!dataset.is_empty(), "{}: no velodyne scans", dir.display());
-                Source::Kitti {
-                    dataset,
-                    next: 0,
-                    repeat: c.source.repeat,
-                    points: Vec::new(),
-                }
-            }
-            SourceKind::Pcap => {
-                let path = c
-                    .source
-                    .pcap
-                    .clone()
-                    .context("source.kind = pcap needs source.pcap (or --source pcap:FILE)")?;
-                let calib = velodyne_calib(c)?;
-                let pace = match c.source.pace {
-                    PcapPace::Recorded => Pace::Recorded,
-                    PcapPace::Max => Pace::Max,
-                };
-                Source::Pcap {
-                    source: Box::new(PcapSource::open(&path, &calib, pace)?),
-                    path,
-                    calib: Box::new(calib),
-                    pace,
-                    repeat: c.source.repeat,
-                    points: Vec::new(),
-                }
-            }
-            SourceKind::Udp => {
-                let calib = velodyne_calib(c)?;
-                let mut source = UdpSource::bind(c.source.udp.as_str(), &calib)?;
-                source.set_timeout(Some(UDP_TIMEOUT))?;
-                tracing::info!(addr = %source.local_addr(), "listening for Velodyne packets");
-                Source::Udp {
-                    source: Box::new(source),
-                    points: Vec::new(),
-                }
-            }
+    fn new(config: &PipelineConfig, _threads: usize) -> Result<Self> {
+        Ok(Self {
+            projector: Projector::new(config.projection)?,
         })
     }
 
-    /// Whether frames are paced at `source.rate_hz` (not for Velodyne sources, which have
-    /// their own pace).
-    fn paced(&self) -> bool {
-        matches!(self, Source::Sim { .. } | Source::Kitti { .. })
+    /// Projects `points` into `map` (every cell written; see [`Projector::project_into`]).
+    fn process(&mut self, points: &[[f32; 4]], map: &mut [f32]) -> Result<Verdict> {
+        let stats = self.projector.project_into(points, map)?;
+        tracing::debug!(points = stats.points, kept = stats.kept, "projected");
+        Ok(Verdict::Publish)
+    }
+}
+
+/// Scans from a [`Source`], numbered from 0, paced at `source.rate_hz` where the source
+/// does not set its own pace, up to `source.frames` (0: no limit).
+#[derive(Debug)]
+pub struct Scans {
+    source: Source,
+    period: Option<Duration>,
+    next_tick: Instant,
+    seq: u64,
+    frames: u64,
+    dims: (u32, u32),
+}
+
+impl Scans {
+    /// Opens the config's source.
+    pub fn open(c: &PipelineConfig) -> Result<Self> {
+        let source = Source::open(&c.source)?;
+        let period = (source.paced() && c.source.rate_hz > 0.0)
+            .then(|| Duration::from_secs_f64(1.0 / c.source.rate_hz));
+        Ok(Self {
+            source,
+            period,
+            next_tick: Instant::now(),
+            seq: 0,
+            frames: c.source.frames,
+            dims: (c.projection.rows as u32, c.projection.cols as u32),
+        })
     }
 
-    /// The next scan to publish.
-    fn next(&mut self, k: u64) -> Result<Next<'_>> {
-        match self {
-            Source::Sim { seq, frame } => {
-                seq.frame_into(k, frame);
-                Ok(Next::Scan(&frame.points))
+    /// Sleeps until the next frame is due, waking early on Ctrl-C; a source that is behind
+    /// does not burst to catch up.
+    fn pace(&mut self, env: &StageEnv) {
+        let now = Instant::now();
+        if self.next_tick <= now {
+            self.next_tick = now;
+            return;
+        }
+        while !env.stopping() {
+            let now = Instant::now();
+            if now >= self.next_tick {
+                break;
             }
-            Source::Kitti {
-                dataset,
-                next,
-                repeat,
-                points,
-            } => {
-                if *next >= dataset.len() {
-                    if !*repeat {
-                        return Ok(Next::End);
-                    }
-                    *next = 0;
-                }
-                let id = dataset.ids()[*next].clone();
-                *next += 1;
-                *points = velofcn_kitti::read_velodyne(dataset.velodyne_path(&id))?;
-                Ok(Next::Scan(points))
-            }
-            Source::Pcap {
-                source,
-                path,
-                calib,
-                pace,
-                repeat,
-                points,
-            } => {
-                if velodyne_scan(source.as_mut(), points)? {
-                    return Ok(Next::Scan(points));
-                }
-                tracing::info!(path = %path.display(), stats = ?source.stats(), "end of capture");
-                if !*repeat {
-                    return Ok(Next::End);
-                }
-                **source = PcapSource::open(&*path, calib, *pace)?;
-                // A capture with no full turn ends here rather than looping without a frame.
-                Ok(if velodyne_scan(source.as_mut(), points)? {
-                    Next::Scan(points)
-                } else {
-                    Next::End
-                })
-            }
-            Source::Udp { source, points } => Ok(if velodyne_scan(source.as_mut(), points)? {
-                Next::Scan(points)
-            } else {
-                Next::Idle
-            }),
+            std::thread::sleep((self.next_tick - now).min(Duration::from_millis(50)));
         }
     }
 }
+
+impl Input for Scans {
+    type Frame<'a> = &'a [[f32; 4]];
+
+    fn next(&mut self, env: &StageEnv, _: Duration) -> Result<Next<&[[f32; 4]]>> {
+        if self.frames != 0 && self.seq >= self.frames {
+            return Ok(Next::End);
+        }
+        if let Some(p) = self.period {
+            self.pace(env);
+            self.next_tick += p;
+        }
+        let seq = self.seq;
+        let points = match self.source.next(seq)? {
+            velofcn_source::Next::Scan(points) => points,
+            velofcn_source::Next::Idle => return Ok(Next::Idle),
+            velofcn_source::Next::End => return Ok(Next::End),
+        };
+        self.seq += 1;
+        // The sensor stamp: when the whole scan is in the host's hands.
+        let sensor_ns = monotonic_ns();
+        let (rows, cols) = self.dims;
+        Ok(Next::Frame(InFrame {
+            frame: points,
+            header: FrameHeader::new(seq, sensor_ns, rows, cols, POINT_MAP_PLANES as u32),
+            start_ns: sensor_ns,
+            counts: InCounts {
+                received: seq + 1,
+                ..InCounts::default()
+            },
+        }))
+    }
+
+    fn counts(&self) -> InCounts {
+        InCounts {
+            received: self.seq,
+            ..InCounts::default()
+        }
+    }
+}
+
+const ABOUT: &str = "velofcn's ingest stage: reads scans (the simulator, a KITTI tree, a Velodyne \
+pcap or live UDP, per [source]), projects each into the front-view point map of eq. (1) and \
+publishes it in place on velofcn/point_map.";
 
 /// `velofcn-ingest`'s main.
 pub fn main() -> Result<()> {
-    let (env, _threads) = setup("ingest", |c| &c.process.ingest)?;
-    run(&env)
+    let open = |bus: &Bus, c: &PipelineConfig| Ok((Scans::open(c)?, MapOutput::point_map(bus, c)?));
+    serve(
+        "velofcn-ingest",
+        ABOUT,
+        |c| &c.process.ingest,
+        open,
+        |t: &mut Ingest, points, loan| t.process(points, loan.payload_mut()),
+    )
 }
 
-/// The ingest loop until Ctrl-C or `source.frames` frames.
-pub fn run(env: &StageEnv) -> Result<()> {
-    let c = &env.config;
-    let projector = Projector::new(c.projection)?;
-    let (rows, cols) = (projector.rows(), projector.cols());
-    let bus = Bus::new("velofcn_ingest", &c.ipc.prefix)?;
-    let mut publisher = MapPublisher::new(
-        &bus,
-        topics::POINT_MAP,
-        point_map_len(rows, cols),
-        &c.ipc.point_map,
-    )?;
-    let mut source = Source::open(c)?;
-    let period = (source.paced() && c.source.rate_hz > 0.0)
-        .then(|| Duration::from_secs_f64(1.0 / c.source.rate_hz));
-    let pid = std::process::id();
-    let mut next_tick = Instant::now();
-    let mut last_cleanup = Instant::now();
-    let mut seq = 0u64;
-    tracing::info!(
-        rows,
-        cols,
-        rate_hz = c.source.rate_hz,
-        frames = c.source.frames,
-        "ingest running"
-    );
-    while !stopping(&env.stop) && (c.source.frames == 0 || seq < c.source.frames) {
-        let span = tracing::info_span!("ingest", seq).entered();
-        let points = match source.next(seq)? {
-            Next::Scan(points) => points,
-            Next::Idle => {
-                drop(span);
-                if last_cleanup.elapsed() > Duration::from_secs(1) {
-                    bus.cleanup_dead_nodes();
-                    last_cleanup = Instant::now();
-                }
-                continue;
-            }
-            Next::End => break,
-        };
-        let sensor_ns = monotonic_ns();
-        match publisher.loan_for_overwrite() {
-            Ok(mut loan) => {
-                let (h, data) = loan.parts_mut();
-                let stats = projector.project_into(points, data)?;
-                *h = FrameHeader::new(
-                    seq,
-                    sensor_ns,
-                    rows as u32,
-                    cols as u32,
-                    POINT_MAP_PLANES as u32,
-                );
-                let p = publisher.stats();
-                h.stats[Stage::Ingest.index()] = StageStats {
-                    pid,
-                    generation: env.generation,
-                    cpu_ns: process_cpu_ns(),
-                    received: seq + 1,
-                    dropped_in: 0,
-                    rejected: 0,
-                    published: p.published + 1,
-                    dropped_out: p.failed + p.undelivered,
-                };
-                h.stamps[Stage::Ingest.index()] = StageStamp {
-                    start_ns: sensor_ns,
-                    end_ns: monotonic_ns(),
-                };
-                let receivers = publisher.send(loan)?;
-                tracing::debug!(
-                    seq,
-                    kept = stats.kept,
-                    points = stats.points,
-                    receivers,
-                    "published point map"
-                );
-            }
-            Err(e) => tracing::warn!(seq, error = %e, "frame dropped: no sample to loan"),
-        }
-        drop(span);
-        seq += 1;
-        if last_cleanup.elapsed() > Duration::from_secs(1) {
-            bus.cleanup_dead_nodes();
-            last_cleanup = Instant::now();
-        }
-        if let Some(p) = period {
-            next_tick += p;
-            let now = Instant::now();
-            if next_tick > now {
-                sleep_interruptible(next_tick - now, &env.stop);
-            } else {
-                next_tick = now; // behind: do not burst to catch up
-            }
-        }
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use velofcn_msgs::point_map_len;
+
+    #[test]
+    fn a_scan_becomes_the_projectors_point_map() {
+        let c = PipelineConfig::default();
+        let mut ingest = Ingest::new(&c, 1).unwrap();
+        let scan = velofcn_sim::Simulator::new(velofcn_sim::SimConfig::default(), 3)
+            .unwrap()
+            .frame(0)
+            .points;
+        // The loan holds an older frame's values: every cell must be overwritten.
+        let mut map = vec![f32::NAN; point_map_len(c.projection.rows, c.projection.cols)];
+        assert_eq!(ingest.process(&scan, &mut map).unwrap(), Verdict::Publish);
+        let (want, stats) = Projector::new(c.projection).unwrap().project(&scan);
+        assert_eq!(map, want.data);
+        assert!(stats.kept > 10_000, "{stats:?}");
     }
-    let p = publisher.stats();
-    tracing::info!(
-        frames = seq,
-        published = p.published,
-        undelivered = p.undelivered,
-        failed = p.failed,
-        "ingest stopped"
-    );
-    Ok(())
-}
 
-/// Sleeps `d`, waking early when the stop flag is set (checked every 50 ms).
-fn sleep_interruptible(d: Duration, stop: &std::sync::atomic::AtomicBool) {
-    let end = Instant::now() + d;
-    while !stopping(stop) {
-        let now = Instant::now();
-        if now >= end {
-            break;
-        }
-        std::thread::sleep((end - now).min(Duration::from_millis(50)));
+    #[test]
+    fn a_map_of_the_wrong_size_is_an_error() {
+        let mut ingest = Ingest::new(&PipelineConfig::default(), 1).unwrap();
+        assert!(
+            ingest
+                .process(&[[1.0, 0.0, 0.0, 0.5]], &mut [0.0; 7])
+                .is_err()
+        );
     }
 }

@@ -1,6 +1,6 @@
-//! The real `velofcn-detect` binary explains itself and rejects a missing config naming the file.
+//! The real `velofcn-detect` binary says what it does and rejects a missing config naming the file.
 
 #[test]
 fn command_line() {
-    velofcn_tests::check_service_cli(env!("CARGO_BIN_EXE_velofcn-detect"));
+    velofcn_tests::check_service_cli(env!("CARGO_BIN_EXE_velofcn-detect"), "velofcn/detections");
 }

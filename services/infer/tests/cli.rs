@@ -1,6 +1,6 @@
-//! The real `velofcn-infer` binary explains itself and rejects a missing config naming the file.
+//! The real `velofcn-infer` binary says what it does and rejects a missing config naming the file.
 
 #[test]
 fn command_line() {
-    velofcn_tests::check_service_cli(env!("CARGO_BIN_EXE_velofcn-infer"));
+    velofcn_tests::check_service_cli(env!("CARGO_BIN_EXE_velofcn-infer"), "fully convolutional network");
 }

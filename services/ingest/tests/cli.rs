@@ -1,6 +1,6 @@
-//! The real `velofcn-ingest` binary explains itself and rejects a missing config naming the file.
+//! The real `velofcn-ingest` binary says what it does and rejects a missing config naming the file.
 
 #[test]
 fn command_line() {
-    velofcn_tests::check_service_cli(env!("CARGO_BIN_EXE_velofcn-ingest"));
+    velofcn_tests::check_service_cli(env!("CARGO_BIN_EXE_velofcn-ingest"), "point map of eq. (1)");
 }

@@ -2,6 +2,7 @@
 //! against a copy through a Unix stream socket, measured in the same run.
 //!
 //! `velofcn-transport-bench [--iters N] [--period-us P] [--mode wait|spin|both] [--json FILE]`
+//! (`--help` explains each flag).
 //!
 //! The parent fills each payload (in the loaned sample for iceoryx2, in a local buffer for the
 //! socket), stamps CLOCK_MONOTONIC, and hands it over; the child (this binary, re-executed)
@@ -21,6 +22,7 @@ use std::process::{Command, Stdio};
 use std::time::Duration;
 
 use anyhow::{Context, Result, bail};
+use clap::{Parser, ValueEnum};
 use hdrhistogram::Histogram;
 use velofcn_ipc::{Bus, MapPublisher, MapSubscriber, TopicQos, Waiter};
 use velofcn_msgs::FrameHeader;
@@ -45,35 +47,62 @@ fn now_ns() -> u64 {
     t.s as u64 * 1_000_000_000 + t.ns as u64
 }
 
-fn arg(args: &[String], name: &str) -> Option<String> {
-    args.iter()
-        .position(|a| a == name)
-        .and_then(|i| args.get(i + 1).cloned())
+/// One-way latency of a 256 KiB and a 3 MiB payload between two processes: iceoryx2 zero-copy shared
+/// memory against a copy through a Unix stream socket, measured in the same run.
+///
+/// Prints p50, p99 and max in microseconds per receive mode, payload size and transport, and the ratio of
+/// the socket's latency to iceoryx2's. The receiving process is this binary, re-executed.
+#[derive(Parser)]
+#[command(name = "velofcn-transport-bench", version)]
+struct Cli {
+    /// Payloads sent per transport, size and mode.
+    #[arg(long, value_name = "N", default_value_t = 300)]
+    iters: u64,
+    /// Pause between two sends, microseconds.
+    #[arg(long, value_name = "P", default_value_t = 3000)]
+    period_us: u64,
+    /// How the receiver waits: `wait` sleeps until woken (as the pipeline's services do; includes the
+    /// kernel's wake-up), `spin` polls (the transport alone), `both` runs the two in turn.
+    #[arg(long, value_enum, default_value_t = Mode::Both)]
+    mode: Mode,
+    /// Also writes the results as JSON to this file.
+    #[arg(long, value_name = "FILE")]
+    json: Option<std::path::PathBuf>,
+    /// Internal: run as the receiving child for transport `iox` or `uds`.
+    #[arg(long, hide = true, requires_all = ["size", "target"])]
+    child: Option<String>,
+    /// Internal: the child's payload size in bytes.
+    #[arg(long, hide = true)]
+    size: Option<usize>,
+    /// Internal: the child's iceoryx2 prefix or socket path.
+    #[arg(long, hide = true)]
+    target: Option<String>,
+}
+
+/// Receive mode.
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum Mode {
+    /// Sleep until woken.
+    Wait,
+    /// Poll.
+    Spin,
+    /// `wait`, then `spin`.
+    Both,
 }
 
 fn main() -> Result<()> {
-    let args: Vec<String> = std::env::args().collect();
-    if let Some(kind) = arg(&args, "--child") {
-        let size: usize = arg(&args, "--size").context("--size")?.parse()?;
-        let target = arg(&args, "--target").context("--target")?;
-        let spin = arg(&args, "--mode").as_deref() == Some("spin");
-        return child(&kind, size, &target, spin);
+    let cli = Cli::parse();
+    if let Some(kind) = &cli.child {
+        let size = cli.size.context("--size")?;
+        let target = cli.target.as_deref().context("--target")?;
+        return child(kind, size, target, cli.mode == Mode::Spin);
     }
-    let iters: u64 = arg(&args, "--iters")
-        .map(|s| s.parse())
-        .transpose()?
-        .unwrap_or(300);
-    let period = Duration::from_micros(
-        arg(&args, "--period-us")
-            .map(|s| s.parse())
-            .transpose()?
-            .unwrap_or(3000),
-    );
-    let modes: &[&str] = match arg(&args, "--mode").as_deref() {
-        None | Some("both") => &["wait", "spin"],
-        Some("wait") => &["wait"],
-        Some("spin") => &["spin"],
-        Some(m) => bail!("--mode must be wait, spin or both, got {m:?}"),
+    let iters = cli.iters;
+    let period = Duration::from_micros(cli.period_us);
+    let modes: &[&str] = match cli.mode {
+        Mode::Both => &["wait", "spin"],
+        Mode::Wait => &["wait"],
+        Mode::Spin => &["spin"],
     };
     let mut rows = Vec::new();
     for &mode in modes {
@@ -110,8 +139,8 @@ fn main() -> Result<()> {
         );
         json.push(serde_json_line(mode, *size, iox, uds));
     }
-    if let Some(path) = arg(&args, "--json") {
-        std::fs::write(&path, format!("[{}]\n", json.join(",")))?;
+    if let Some(path) = &cli.json {
+        std::fs::write(path, format!("[{}]\n", json.join(",")))?;
     }
     Ok(())
 }

@@ -1,4 +1,12 @@
-//! The pipeline's TOML config (`config/pipeline.toml`); unknown keys are rejected.
+//! `velofcn-config`: the pipeline's one TOML file (`config/pipeline.toml`), shared by the three
+//! services and the `velofcn` command. Every table rejects unknown keys with a message naming
+//! the key and its line. [`Overrides`] are the command-line flags that replace a few values, in
+//! one place for the services, `launch` and `demo`; [`locate`] finds the shipped files from any
+//! working folder.
+#![warn(missing_docs)]
+
+mod locate;
+mod overrides;
 
 use std::path::{Path, PathBuf};
 
@@ -7,104 +15,9 @@ use velofcn_detect::{DetectConfig, TrackerConfig};
 use velofcn_geom::ProjectorConfig;
 use velofcn_ipc::TopicQos;
 
-/// Where ingest reads scans.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
-#[serde(rename_all = "lowercase")]
-pub enum SourceKind {
-    /// The simulator as a 10 Hz sequence stream.
-    #[default]
-    Sim,
-    /// A KITTI tree (`velodyne/*.bin`), replayed in order.
-    Kitti,
-    /// A pcap capture of Velodyne packets (`pcap`, `calib`, `pace`).
-    Pcap,
-    /// A live Velodyne sensor on a UDP socket (`udp`, `calib`).
-    Udp,
-}
-
-/// Replay speed of a pcap source.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
-#[serde(rename_all = "lowercase")]
-pub enum PcapPace {
-    /// The capture's own record timestamps.
-    #[default]
-    Recorded,
-    /// As fast as decoding and projection go.
-    Max,
-}
-
-/// `[source]`
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct SourceConfig {
-    /// `sim`, `kitti`, `pcap` or `udp`.
-    pub kind: SourceKind,
-    /// KITTI tree root (for `kitti`).
-    pub kitti_dir: Option<PathBuf>,
-    /// Velodyne capture (for `pcap`).
-    pub pcap: Option<PathBuf>,
-    /// Address the UDP socket binds (for `udp`; the sensor sends to port 2368).
-    pub udp: String,
-    /// Velodyne calibration, ros-drivers YAML or db.xml (for `pcap` and `udp`).
-    pub calib: Option<PathBuf>,
-    /// Replay speed of a `pcap` source (`rate_hz` does not apply to `pcap` and `udp`: the
-    /// capture or the sensor sets the pace).
-    pub pace: PcapPace,
-    /// Simulator seed and sequence index.
-    pub seed: u64,
-    /// Simulator sequence.
-    pub sequence: u64,
-    /// Frames per second; 0 runs as fast as possible.
-    pub rate_hz: f64,
-    /// Frames to publish; 0 runs until stopped.
-    pub frames: u64,
-    /// Replay a KITTI tree again from its start after its last frame.
-    pub repeat: bool,
-}
-
-impl Default for SourceConfig {
-    fn default() -> Self {
-        Self {
-            kind: SourceKind::Sim,
-            kitti_dir: None,
-            pcap: None,
-            udp: "0.0.0.0:2368".into(),
-            calib: None,
-            pace: PcapPace::Recorded,
-            seed: 7,
-            sequence: 0,
-            rate_hz: 10.0,
-            frames: 0,
-            repeat: true,
-        }
-    }
-}
-
-impl SourceConfig {
-    /// Applies a `--source` spec: `pcap:FILE` or `udp://ADDR:PORT`.
-    pub fn apply_spec(&mut self, spec: &str) -> Result<(), String> {
-        if let Some(file) = spec.strip_prefix("pcap:") {
-            if file.is_empty() {
-                return Err(format!("--source {spec}: no file after pcap:"));
-            }
-            self.kind = SourceKind::Pcap;
-            self.pcap = Some(PathBuf::from(file));
-        } else if let Some(addr) = spec.strip_prefix("udp://") {
-            if addr.parse::<std::net::SocketAddr>().is_err() {
-                return Err(format!(
-                    "--source {spec}: want udp://ADDR:PORT, e.g. udp://0.0.0.0:2368"
-                ));
-            }
-            self.kind = SourceKind::Udp;
-            self.udp = addr.into();
-        } else {
-            return Err(format!(
-                "--source {spec}: want pcap:FILE or udp://ADDR:PORT"
-            ));
-        }
-        Ok(())
-    }
-}
+pub use locate::{Located, locate};
+pub use overrides::Overrides;
+pub use velofcn_source::{PcapPace, SourceConfig, SourceKind};
 
 /// `[model]`
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -253,6 +166,9 @@ pub struct PipelineConfig {
 /// A config that could not be loaded.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
+    /// The file exists neither in the working folder nor beside the installation.
+    #[error("{0}: no such file in the working folder or beside the velofcn executable")]
+    NotFound(PathBuf),
     /// The file could not be read.
     #[error("{path}: {source}")]
     Read {
@@ -285,6 +201,18 @@ impl PipelineConfig {
         })
     }
 
+    /// Loads the config at `path` wherever [`locate`] finds it (the working folder, else the
+    /// installation), then points a relative `model.path` that the working folder lacks at
+    /// the installation's copy. Returns the config and where the file was found.
+    pub fn find_and_load(path: &Path) -> Result<(Self, Located), ConfigError> {
+        let found = locate(path).ok_or_else(|| ConfigError::NotFound(path.into()))?;
+        let mut c = Self::load(&found.path)?;
+        if let Some(model) = locate(&c.model.path) {
+            c.model.path = model.path;
+        }
+        Ok((c, found))
+    }
+
     /// Parses TOML text.
     pub fn parse(text: &str) -> Result<Self, String> {
         toml::from_str(text).map_err(|e| e.to_string())
@@ -313,35 +241,14 @@ mod tests {
     }
 
     #[test]
-    fn velodyne_sources_parse_from_toml_and_from_specs() {
+    fn velodyne_sources_parse_from_toml() {
         let c = PipelineConfig::parse(
             "[source]\nkind = \"pcap\"\npcap = \"a.pcap\"\ncalib = \"c.yaml\"\npace = \"max\"\n",
         )
         .unwrap();
         assert_eq!(c.source.kind, SourceKind::Pcap);
-        assert_eq!(c.source.pcap.as_deref(), Some(Path::new("a.pcap")));
-        assert_eq!(c.source.calib.as_deref(), Some(Path::new("c.yaml")));
-        assert_eq!(c.source.pace, PcapPace::Max);
+        assert_eq!(c.source.pace, velofcn_source::PcapPace::Max);
         assert!(PipelineConfig::parse("[source]\npace = \"fast\"\n").is_err());
-
-        let mut s = SourceConfig::default();
-        s.apply_spec("udp://127.0.0.1:2369").unwrap();
-        assert_eq!(
-            (s.kind, s.udp.as_str()),
-            (SourceKind::Udp, "127.0.0.1:2369")
-        );
-        s.apply_spec("pcap:/x/y.pcap").unwrap();
-        assert_eq!(s.kind, SourceKind::Pcap);
-        assert_eq!(s.pcap.as_deref(), Some(Path::new("/x/y.pcap")));
-        for bad in [
-            "udp://nohost",
-            "udp://1.2.3.4",
-            "pcap:",
-            "tcp://1.2.3.4:5",
-            "x.pcap",
-        ] {
-            assert!(s.apply_spec(bad).is_err(), "{bad}");
-        }
     }
 
     #[test]
