@@ -4,7 +4,7 @@
 //! implementation the latter is tested against.
 
 use crate::gemm::{gemm, rm, rm_mut};
-use crate::geom::{ConvGeom, col2im_add, im2col};
+use crate::im2col::{ConvGeom, col2im_add, im2col};
 use faer::Par;
 
 /// `y = b + v` then ReLU (`v < 0 -> 0`; NaN passes through) on a `[c, p]` buffer.

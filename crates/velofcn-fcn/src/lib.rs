@@ -16,7 +16,8 @@
 //! - deconv5a and deconv5b, which read the same input, run as one plan with their output channels concatenated
 //!   when their kernel, stride and padding agree (the default).
 //! - [`TrainContext`] keeps activations and back-propagates given dL/d(logits) and dL/d(boxes); [`Sgd`] and
-//!   [`Adam`] update the model from [`Gradients`].
+//!   [`Adam`] update the model from [`Gradients`]. The backward kernels use a plain im2col / col2im
+//!   ([`im2col`], [`layers`]).
 //! - Weights are safetensors in ONNX layouts, the config as JSON in the metadata ([`Fcn::load`]).
 //!
 //! ```
@@ -30,23 +31,24 @@
 //! ```
 #![warn(missing_docs)]
 
+mod backprop;
 pub mod config;
 pub mod conv;
 pub mod error;
 mod gemm;
-pub mod geom;
+pub mod im2col;
 mod infer;
 mod io;
 pub mod layers;
 mod model;
 mod net;
-pub mod optim;
 #[cfg(test)]
 mod reference;
 mod simd;
 pub mod subpixel;
-mod train;
+mod update;
 
+pub use backprop::{TrainContext, TrainOutput};
 pub use config::{
     BOX_CHANNELS, ConvSpec, FcnConfig, IN_CHANNELS, LAYERS, LayerId, LayerShape, OBJ_CHANNELS,
 };
@@ -55,5 +57,4 @@ pub use faer::Par;
 pub use infer::{FcnOutput, InferenceContext};
 pub use io::CONFIG_KEY;
 pub use model::{Fcn, Gradients, LayerParams};
-pub use optim::{Adam, Sgd};
-pub use train::{TrainContext, TrainOutput};
+pub use update::{Adam, Sgd};

@@ -1,8 +1,9 @@
-//! Training: a forward that keeps every activation, and the backward pass to parameter gradients.
+//! Back-propagation for training: a forward that keeps every activation ([`TrainContext::forward`]), and the
+//! backward pass from output gradients to parameter gradients ([`TrainContext::backward`]).
 
 use crate::config::{FcnConfig, LAYERS, LayerId, OBJ_CHANNELS};
 use crate::error::{Error, Result};
-use crate::geom::ConvGeom;
+use crate::im2col::ConvGeom;
 use crate::layers::{Source, conv_backward, deconv_backward, softmax_channels};
 use crate::model::{Fcn, Gradients};
 use crate::net::{Forward, has_relu, sources};

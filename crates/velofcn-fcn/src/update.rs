@@ -1,4 +1,4 @@
-//! Optimizers that update an [`Fcn`] in place from [`Gradients`].
+//! Parameter update rules (SGD with momentum, Adam) that step an [`Fcn`] in place from [`Gradients`].
 
 use crate::error::{Error, Result};
 use crate::model::{Fcn, Gradients};

@@ -1,4 +1,5 @@
-//! Convolution geometry and the im2col / col2im pair.
+//! Convolution geometry ([`ConvGeom`]) and the plain im2col / col2im pair, which the backward passes of
+//! [`crate::layers`] are built on (the forwards use [`crate::conv`] and [`crate::subpixel`] instead).
 //!
 //! A conv over a `[cin, hi, wi]` image with kernel `kh x kw`, stride `(sh, sw)` and padding `(ph, pw)` reads
 //! input pixel `(oy*sh + ky - ph, ox*sw + kx - pw)` for output pixel `(oy, ox)` and tap `(ky, kx)`. `im2col`
