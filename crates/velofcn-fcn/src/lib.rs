@@ -30,6 +30,7 @@
 //! assert_eq!(out.boxes.len(), 24 * 64 * 512);
 //! ```
 #![warn(missing_docs)]
+#![warn(clippy::undocumented_unsafe_blocks)]
 
 mod backprop;
 pub mod config;

@@ -30,13 +30,18 @@ fn avx512() -> bool {
 pub(crate) fn interleave<const S: usize>(src: [&[f32]; S], bias: f32, relu: bool, dst: &mut [f32]) {
     #[cfg(target_arch = "x86_64")]
     if avx512() {
-        // SAFETY: the CPU supports AVX-512F (checked just above).
+        // SAFETY: the CPU supports AVX-512F (checked just above), the only precondition.
         unsafe { interleave_avx512(src, bias, relu, dst) };
         return;
     }
     interleave_body(src, bias, relu, dst);
 }
 
+/// [`interleave`] compiled with AVX-512F.
+///
+/// # Safety
+/// The CPU must support AVX-512F (`is_x86_feature_detected!("avx512f")`). There is no precondition on the
+/// slices: their lengths are checked as in [`interleave`] (a panic, not UB).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
 unsafe fn interleave_avx512<const S: usize>(
@@ -67,13 +72,18 @@ fn interleave_body<const S: usize>(src: [&[f32]; S], bias: f32, relu: bool, dst:
 pub(crate) fn gather_scaled(dst: &mut [f32], src: &[f32], step: usize, sc: f32) {
     #[cfg(target_arch = "x86_64")]
     if avx512() {
-        // SAFETY: the CPU supports AVX-512F (checked just above).
+        // SAFETY: the CPU supports AVX-512F (checked just above), the only precondition.
         unsafe { gather_scaled_avx512(dst, src, step, sc) };
         return;
     }
     gather_scaled_body(dst, src, step, sc);
 }
 
+/// [`gather_scaled`] compiled with AVX-512F.
+///
+/// # Safety
+/// The CPU must support AVX-512F (`is_x86_feature_detected!("avx512f")`). There is no precondition on the
+/// slices: their lengths are checked as in [`gather_scaled`] (a panic, not UB).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
 unsafe fn gather_scaled_avx512(dst: &mut [f32], src: &[f32], step: usize, sc: f32) {
@@ -120,13 +130,18 @@ pub(crate) fn add_assign(dst: &mut [f32], src: &[f32]) {
     assert_eq!(dst.len(), src.len());
     #[cfg(target_arch = "x86_64")]
     if avx512() {
-        // SAFETY: the CPU supports AVX-512F (checked just above).
+        // SAFETY: the CPU supports AVX-512F (checked just above), the only precondition.
         unsafe { add_assign_avx512(dst, src) };
         return;
     }
     add_assign_body(dst, src);
 }
 
+/// [`add_assign`] compiled with AVX-512F.
+///
+/// # Safety
+/// The CPU must support AVX-512F (`is_x86_feature_detected!("avx512f")`). There is no precondition on the
+/// slices: their lengths are checked as in [`add_assign`] (a panic, not UB).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
 unsafe fn add_assign_avx512(dst: &mut [f32], src: &[f32]) {

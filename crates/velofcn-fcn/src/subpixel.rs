@@ -335,6 +335,8 @@ impl DeconvPlan {
         let max_qy = self.phases.iter().map(|p| p.qy).max().unwrap_or(0);
         let rows = self.block_rows().min(max_qy.div_ceil(workers)).max(1);
         let blocks = max_qy.div_ceil(rows);
+        // Worker `w` takes blocks `w*per..(w+1)*per`, so the workers' phase rows `qy` are disjoint: the
+        // contract of `row_block`'s writes through `out`.
         let work = |(w, t): (usize, &mut [f32])| {
             let per = blocks.div_ceil(workers);
             for blk in w * per..((w + 1) * per).min(blocks) {
@@ -367,7 +369,7 @@ impl DeconvPlan {
         b: &[f32],
         relu: bool,
         t: &mut [f32],
-        out: &OutPtr,
+        out: &OutPtr<'_>,
     ) {
         let slot = self.slot();
         let Some(first) = phs.first() else { return };
@@ -398,7 +400,10 @@ impl DeconvPlan {
                         let src = &tc[(qy - q0) * self.wp..(qy - q0) * self.wp + ph.qx];
                         let base = (qy * self.sh + ph.ry) * self.wo + ph.rx;
                         for (qx, &v) in src.iter().enumerate() {
-                            out.write(co, base + qx * self.sw, act(v + bias, relu));
+                            // SAFETY: element `(co, (qy*sh + ry)*wo + qx*sw + rx)` belongs to this phase and
+                            // phase row `qy`, which only this worker handles (`forward_pair` gives each worker
+                            // its own blocks of `qy`); no row slice is alive here.
+                            unsafe { out.write(co, base + qx * self.sw, act(v + bias, relu)) };
                         }
                     }
                 }
@@ -412,7 +417,10 @@ impl DeconvPlan {
         for (co, &bias) in b.iter().enumerate() {
             for qy in q0..q1 {
                 let off = co * n + (qy - q0) * self.wp;
-                let dst = out.row(co, (qy * self.sh + first.ry) * self.wo, self.wo);
+                // SAFETY: output row `qy*sh + ry` of channel `co` is made of this row phase's phases at phase
+                // row `qy`, which only this worker handles (`forward_pair` gives each worker its own blocks of
+                // `qy`), and `dst` is dropped before the next row is taken.
+                let dst = unsafe { out.row(co, (qy * self.sh + first.ry) * self.wo, self.wo) };
                 let src = |rx: usize| &t[rx * slot + off..rx * slot + off + qx];
                 match self.sw {
                     1 => interleave([src(0)], bias, relu, dst),

@@ -40,7 +40,7 @@ impl DeconvPlan {
         b: &[f32],
         relu: bool,
         tmp: &mut [f32],
-        out: &OutPtr,
+        out: &OutPtr<'_>,
         par: Par,
     ) {
         let n = self.hp * self.wp;
@@ -70,7 +70,9 @@ impl DeconvPlan {
         let (col, acc) = tmp.split_at_mut(m * n);
         for (co, &bias) in b.iter().enumerate() {
             for oy in 0..self.ho {
-                let row = out.row(co, oy * self.wo, self.wo);
+                // SAFETY: this loop runs on the calling thread only (the parallel part above is the GEMM into
+                // `col`), each `(co, oy)` row is taken once, and `row` is dropped before the next one.
+                let row = unsafe { out.row(co, oy * self.wo, self.wo) };
                 let (qy, ry) = (oy / self.sh, oy % self.sh);
                 let (lo, hi) = self.by_ry[ry];
                 let phs = &self.phases[lo..hi];
