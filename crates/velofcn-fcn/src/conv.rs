@@ -11,7 +11,7 @@
 
 use crate::config::LayerShape;
 use crate::gemm::{gemm, rm, rm_mut};
-use crate::simd::gather_scaled;
+use crate::simd::{act, gather_scaled};
 use faer::Par;
 use faer::reborrow::ReborrowMut;
 
@@ -206,8 +206,7 @@ impl ConvPlan {
                 for (co, row) in dst.row_iter_mut().enumerate() {
                     let bc = b[co];
                     for v in row.iter_mut() {
-                        let t = *v + bc;
-                        *v = if relu && t < 0.0 { 0.0 } else { t };
+                        *v = act(*v + bc, relu);
                     }
                 }
             }
@@ -242,43 +241,16 @@ impl ConvPlan {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::config::ConvSpec;
     use crate::reference::{self, noise};
     use proptest::prelude::*;
 
     fn shape() -> impl Strategy<Value = LayerShape> {
-        (
-            (1..5usize, 1..6usize, 1..11usize, 1..14usize),
-            (
-                1..6usize,
-                1..9usize,
-                1..5usize,
-                1..5usize,
-                0..3usize,
-                0..4usize,
-            ),
+        reference::conv_shapes(
+            [1..5, 1..6, 1..11, 1..14],
+            [1..6, 1..9],
+            [1..5, 1..5],
+            [0..3, 0..4],
         )
-            .prop_filter_map(
-                "kernel larger than padded input",
-                |((cin, cout, hi, wi), (kh, kw, sh, sw, ph, pw))| {
-                    let ho = (hi + 2 * ph).checked_sub(kh)? / sh + 1;
-                    let wo = (wi + 2 * pw).checked_sub(kw)? / sw + 1;
-                    let spec = ConvSpec {
-                        out_channels: cout,
-                        kernel: [kh, kw],
-                        stride: [sh, sw],
-                        padding: [ph, pw],
-                    };
-                    Some(LayerShape {
-                        spec,
-                        cin,
-                        hi,
-                        wi,
-                        ho,
-                        wo,
-                    })
-                },
-            )
     }
 
     proptest! {

@@ -40,39 +40,30 @@ pub struct ConvGeom {
 impl ConvGeom {
     /// The geometry of a conv layer.
     pub fn conv(s: &LayerShape) -> Self {
-        let sp = s.spec;
-        Self {
-            cin: s.cin,
-            hi: s.hi,
-            wi: s.wi,
-            cout: sp.out_channels,
-            ho: s.ho,
-            wo: s.wo,
-            kh: sp.kernel[0],
-            kw: sp.kernel[1],
-            sh: sp.stride[0],
-            sw: sp.stride[1],
-            ph: sp.padding[0],
-            pw: sp.padding[1],
-        }
+        Self::with_sides(s, [s.cin, s.hi, s.wi], [s.cout(), s.ho, s.wo])
     }
 
     /// The conv whose adjoint is this transposed conv: its input is the deconv's output and vice versa.
     pub fn deconv_adjoint(s: &LayerShape) -> Self {
-        let sp = s.spec;
+        Self::with_sides(s, [s.cout(), s.ho, s.wo], [s.cin, s.hi, s.wi])
+    }
+
+    /// `s`'s kernel, stride and padding between an input `[cin, hi, wi]` and an output `[cout, ho, wo]`.
+    fn with_sides(s: &LayerShape, [cin, hi, wi]: [usize; 3], [cout, ho, wo]: [usize; 3]) -> Self {
+        let ([kh, kw], [sh, sw], [ph, pw]) = (s.spec.kernel, s.spec.stride, s.spec.padding);
         Self {
-            cin: sp.out_channels,
-            hi: s.ho,
-            wi: s.wo,
-            cout: s.cin,
-            ho: s.hi,
-            wo: s.wi,
-            kh: sp.kernel[0],
-            kw: sp.kernel[1],
-            sh: sp.stride[0],
-            sw: sp.stride[1],
-            ph: sp.padding[0],
-            pw: sp.padding[1],
+            cin,
+            hi,
+            wi,
+            cout,
+            ho,
+            wo,
+            kh,
+            kw,
+            sh,
+            sw,
+            ph,
+            pw,
         }
     }
 
@@ -195,41 +186,17 @@ pub fn col2im_add(g: &ConvGeom, col: &[f32], x: &mut [f32]) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::reference;
     use proptest::prelude::*;
 
     fn geom() -> impl Strategy<Value = ConvGeom> {
-        (
-            1..4usize,
-            1..9usize,
-            1..9usize,
-            1..5usize,
-            1..5usize,
-            1..4usize,
-            1..4usize,
-            0..3usize,
-            0..3usize,
-        )
-            .prop_filter_map(
-                "kernel larger than padded input",
-                |(cin, hi, wi, kh, kw, sh, sw, ph, pw)| {
-                    let ho = (hi + 2 * ph).checked_sub(kh)? / sh + 1;
-                    let wo = (wi + 2 * pw).checked_sub(kw)? / sw + 1;
-                    Some(ConvGeom {
-                        cin,
-                        hi,
-                        wi,
-                        cout: 1,
-                        ho,
-                        wo,
-                        kh,
-                        kw,
-                        sh,
-                        sw,
-                        ph,
-                        pw,
-                    })
-                },
-            )
+        let shapes = reference::conv_shapes(
+            [1..4, 1..2, 1..9, 1..9],
+            [1..5, 1..5],
+            [1..4, 1..4],
+            [0..3, 0..3],
+        );
+        shapes.prop_map(|s| ConvGeom::conv(&s))
     }
 
     proptest! {

@@ -5,6 +5,7 @@
 
 use crate::gemm::{gemm, rm, rm_mut};
 use crate::im2col::{ConvGeom, col2im_add, im2col};
+use crate::simd::act;
 use faer::Par;
 
 /// `y = b + v` then ReLU (`v < 0 -> 0`; NaN passes through) on a `[c, p]` buffer.
@@ -12,8 +13,7 @@ pub(crate) fn bias_act(y: &mut [f32], b: &[f32], relu: bool) {
     let p = y.len() / b.len();
     for (yc, &bc) in y.chunks_exact_mut(p).zip(b) {
         for v in yc {
-            let t = *v + bc;
-            *v = if relu && t < 0.0 { 0.0 } else { t };
+            *v = act(*v + bc, relu);
         }
     }
 }
@@ -202,59 +202,36 @@ mod tests {
 
     /// `(conv shape, deconv shape)` over odd sizes: a deconv whose output is the conv's input.
     fn shapes() -> impl Strategy<Value = (LayerShape, LayerShape)> {
-        (
-            1..5usize,
-            1..5usize,
-            1..10usize,
-            1..12usize,
-            1..6usize,
-            1..9usize,
-            1..5usize,
-            1..5usize,
-            0..3usize,
-            0..4usize,
-        )
-            .prop_filter_map(
-                "kernel larger than input",
-                |(cin, cout, hi, wi, kh, kw, sh, sw, ph, pw)| {
-                    let ho = (hi + 2 * ph).checked_sub(kh)? / sh + 1;
-                    let wo = (wi + 2 * pw).checked_sub(kw)? / sw + 1;
-                    let spec = ConvSpec {
-                        out_channels: cout,
-                        kernel: [kh, kw],
-                        stride: [sh, sw],
-                        padding: [ph, pw],
-                    };
-                    let conv = LayerShape {
-                        spec,
-                        cin,
-                        hi,
-                        wi,
-                        ho,
-                        wo,
-                    };
-                    // Deconv with the same kernel/stride/padding from (ho, wo): its natural output size.
-                    let dho = ((ho - 1) * sh + kh)
-                        .checked_sub(2 * ph)
-                        .filter(|&v| v > 0)?;
-                    let dwo = ((wo - 1) * sw + kw)
-                        .checked_sub(2 * pw)
-                        .filter(|&v| v > 0)?;
-                    let dspec = ConvSpec {
-                        out_channels: cin,
-                        ..spec
-                    };
-                    let deconv = LayerShape {
-                        spec: dspec,
-                        cin: cout,
-                        hi: ho,
-                        wi: wo,
-                        ho: dho,
-                        wo: dwo,
-                    };
-                    Some((conv, deconv))
-                },
-            )
+        let convs = reference::conv_shapes(
+            [1..5, 1..5, 1..10, 1..12],
+            [1..6, 1..9],
+            [1..5, 1..5],
+            [0..3, 0..4],
+        );
+        convs.prop_filter_map("deconv of the conv's output is empty", |conv| {
+            let ([kh, kw], [sh, sw], [ph, pw]) =
+                (conv.spec.kernel, conv.spec.stride, conv.spec.padding);
+            // Deconv with the same kernel/stride/padding from (ho, wo): its natural output size.
+            let dho = ((conv.ho - 1) * sh + kh)
+                .checked_sub(2 * ph)
+                .filter(|&v| v > 0)?;
+            let dwo = ((conv.wo - 1) * sw + kw)
+                .checked_sub(2 * pw)
+                .filter(|&v| v > 0)?;
+            let spec = ConvSpec {
+                out_channels: conv.cin,
+                ..conv.spec
+            };
+            let deconv = LayerShape {
+                spec,
+                cin: conv.cout(),
+                hi: conv.ho,
+                wi: conv.wo,
+                ho: dho,
+                wo: dwo,
+            };
+            Some((conv, deconv))
+        })
     }
 
     fn close(a: &[f32], b: &[f32], tol: f32) -> Result<(), TestCaseError> {

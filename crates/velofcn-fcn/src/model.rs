@@ -42,6 +42,26 @@ fn zeros(config: &FcnConfig) -> Vec<LayerParams> {
         .collect()
 }
 
+/// The read accessors [`Fcn`] and [`Gradients`] share: both are a config and one [`LayerParams`] per layer.
+macro_rules! layer_access {
+    ($config:literal, $layer:literal) => {
+        #[doc = $config]
+        pub fn config(&self) -> &FcnConfig {
+            &self.config
+        }
+
+        #[doc = $layer]
+        pub fn layer(&self, id: LayerId) -> &LayerParams {
+            &self.layers[id.index()]
+        }
+
+        /// All layers in [`LAYERS`] order.
+        pub fn layers(&self) -> &[LayerParams] {
+            &self.layers
+        }
+    };
+}
+
 /// The network of Fig. 2: an [`FcnConfig`] and its parameters.
 #[derive(Clone, Debug)]
 pub struct Fcn {
@@ -139,20 +159,7 @@ impl Fcn {
         self.stamp
     }
 
-    /// The config.
-    pub fn config(&self) -> &FcnConfig {
-        &self.config
-    }
-
-    /// Parameters of one layer.
-    pub fn layer(&self, id: LayerId) -> &LayerParams {
-        &self.layers[id.index()]
-    }
-
-    /// All layers in [`LAYERS`] order.
-    pub fn layers(&self) -> &[LayerParams] {
-        &self.layers
-    }
+    layer_access!("The config.", "Parameters of one layer.");
 
     /// Mutable parameters in [`LAYERS`] order (lengths must not be changed; optimizers use this).
     pub fn layers_mut(&mut self) -> &mut [LayerParams] {
@@ -185,20 +192,10 @@ impl Gradients {
         }
     }
 
-    /// The config these gradients are shaped for.
-    pub fn config(&self) -> &FcnConfig {
-        &self.config
-    }
-
-    /// Gradients of one layer.
-    pub fn layer(&self, id: LayerId) -> &LayerParams {
-        &self.layers[id.index()]
-    }
-
-    /// All layers in [`LAYERS`] order.
-    pub fn layers(&self) -> &[LayerParams] {
-        &self.layers
-    }
+    layer_access!(
+        "The config these gradients are shaped for.",
+        "Gradients of one layer."
+    );
 
     /// Mutable gradients in [`LAYERS`] order.
     pub fn layers_mut(&mut self) -> &mut [LayerParams] {

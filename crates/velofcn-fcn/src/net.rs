@@ -55,6 +55,12 @@ fn pairable(config: &FcnConfig) -> bool {
     (a.kernel, a.stride, a.padding) == (b.kernel, b.stride, b.padding)
 }
 
+/// The largest `len(plan)` over the layers that have a plan (0 when none has): the size of a scratch buffer
+/// the layers share.
+fn max_len<P>(plans: &[Option<P>], len: impl Fn(&P) -> usize) -> usize {
+    plans.iter().flatten().map(len).max().unwrap_or(0)
+}
+
 impl Forward {
     pub fn new(config: &FcnConfig, batch: usize, h: usize, w: usize) -> Result<Self> {
         if batch == 0 {
@@ -97,23 +103,12 @@ impl Forward {
             .collect();
         // One scratch slot per thread of the rayon pool that `Par::rayon` would use.
         let workers = rayon::current_num_threads();
-        let tmp_len = plans
-            .iter()
-            .flatten()
-            .map(|p| p.tmp_len(workers))
-            .max()
-            .unwrap_or(0);
-        let tmp = vec![0.0; tmp_len];
+        let tmp = vec![0.0; max_len(&plans, |p| p.tmp_len(workers))];
         let wt = plans
             .iter()
             .map(|p| vec![0.0; p.as_ref().map_or(0, DeconvPlan::packed_len)])
             .collect();
-        let col_len = convs
-            .iter()
-            .flatten()
-            .map(|c| c.col_len(workers))
-            .max()
-            .unwrap_or(0);
+        let col_len = max_len(&convs, |c| c.col_len(workers));
         Ok(Self {
             config: config.clone(),
             batch,

@@ -1,75 +1,106 @@
-//! Naive direct definitions used as test oracles (f64 accumulation).
+//! Naive direct definitions used as test oracles (f64 accumulation), and the proptest strategy of layer
+//! shapes the kernels' tests draw from.
 
 use crate::config::{ConvSpec, LayerShape};
+use proptest::prelude::*;
+use std::ops::Range;
 
 /// Direct conv: `y[co, oy, ox] = b[co] + sum W[co, ci, ky, kx] x[ci, oy*sh+ky-ph, ox*sw+kx-pw]`.
 pub(crate) fn conv(s: &LayerShape, x: &[f32], w: &[f32], b: &[f32]) -> Vec<f32> {
-    let ConvSpec {
-        kernel: [kh, kw],
-        stride: [sh, sw],
-        padding: [ph, pw],
-        ..
-    } = s.spec;
-    let cout = s.cout();
-    let mut y = vec![0.0; cout * s.ho * s.wo];
-    for co in 0..cout {
-        for oy in 0..s.ho {
-            for ox in 0..s.wo {
-                let mut acc = b[co] as f64;
-                for ci in 0..s.cin {
-                    for ky in 0..kh {
-                        for kx in 0..kw {
-                            let iy = (oy * sh + ky) as isize - ph as isize;
-                            let ix = (ox * sw + kx) as isize - pw as isize;
-                            if iy < 0 || ix < 0 || iy as usize >= s.hi || ix as usize >= s.wi {
-                                continue;
-                            }
-                            let xv = x[(ci * s.hi + iy as usize) * s.wi + ix as usize] as f64;
-                            acc += w[((co * s.cin + ci) * kh + ky) * kw + kx] as f64 * xv;
-                        }
-                    }
-                }
-                y[(co * s.ho + oy) * s.wo + ox] = acc as f32;
-            }
-        }
-    }
-    y
+    direct(s, x, w, b, false)
 }
 
 /// Direct transposed conv: input pixel `(iy, ix)` adds `W[ci, co, ky, kx] x[ci, iy, ix]` to output pixel
 /// `(iy*sh + ky - ph, ix*sw + kx - pw)` when inside the output.
 pub(crate) fn deconv(s: &LayerShape, x: &[f32], w: &[f32], b: &[f32]) -> Vec<f32> {
-    let ConvSpec {
-        kernel: [kh, kw],
-        stride: [sh, sw],
-        padding: [ph, pw],
-        ..
-    } = s.spec;
-    let cout = s.cout();
-    let mut y: Vec<f64> = (0..cout * s.ho * s.wo)
-        .map(|i| b[i / (s.ho * s.wo)] as f64)
+    direct(s, x, w, b, true)
+}
+
+/// Both definitions: `y[co, o] = b[co] + sum W(ci, co)[tap] x[ci, i]` over the pairs `(tap, i, o)` of
+/// [`each_tap`], with `W(ci, co)` the `kh*kw` taps of ONNX's `[cout, cin, ..]` (conv) or `[cin, cout, ..]`
+/// (transposed conv) weights.
+fn direct(s: &LayerShape, x: &[f32], w: &[f32], b: &[f32], deconv: bool) -> Vec<f32> {
+    let (cin, cout) = (s.cin, s.cout());
+    let (pi, po) = (s.hi * s.wi, s.ho * s.wo);
+    let kk = s.spec.kernel[0] * s.spec.kernel[1];
+    let mut y: Vec<f64> = b
+        .iter()
+        .flat_map(|&v| std::iter::repeat_n(v as f64, po))
         .collect();
-    for ci in 0..s.cin {
-        for iy in 0..s.hi {
-            for ix in 0..s.wi {
-                let xv = x[(ci * s.hi + iy) * s.wi + ix] as f64;
-                for co in 0..cout {
-                    for ky in 0..kh {
-                        for kx in 0..kw {
-                            let oy = (iy * sh + ky) as isize - ph as isize;
-                            let ox = (ix * sw + kx) as isize - pw as isize;
-                            if oy < 0 || ox < 0 || oy as usize >= s.ho || ox as usize >= s.wo {
-                                continue;
-                            }
-                            y[(co * s.ho + oy as usize) * s.wo + ox as usize] +=
-                                w[((ci * cout + co) * kh + ky) * kw + kx] as f64 * xv;
-                        }
+    for co in 0..cout {
+        for ci in 0..cin {
+            let pair = if deconv {
+                ci * cout + co
+            } else {
+                co * cin + ci
+            };
+            let wc = &w[pair * kk..][..kk];
+            each_tap(s, deconv, |t, i, o| {
+                y[co * po + o] += wc[t] as f64 * x[ci * pi + i] as f64;
+            });
+        }
+    }
+    y.into_iter().map(|v| v as f32).collect()
+}
+
+/// Calls `f(tap, i, o)` for every kernel tap `tap = ky*kw + kx` and every pair of an input pixel `i` and an
+/// output pixel `o` (flat indices in their planes) that the tap connects. The strided side `(sy, sx)` (a conv's
+/// output, a transposed conv's input) meets the other side at `(sy*sh + ky - ph, sx*sw + kx - pw)`.
+fn each_tap(s: &LayerShape, deconv: bool, mut f: impl FnMut(usize, usize, usize)) {
+    let ([kh, kw], [sh, sw], [ph, pw]) = (s.spec.kernel, s.spec.stride, s.spec.padding);
+    let (input, output) = ([s.hi, s.wi], [s.ho, s.wo]);
+    let (small, big) = if deconv {
+        (input, output)
+    } else {
+        (output, input)
+    };
+    for ky in 0..kh {
+        for kx in 0..kw {
+            for sy in 0..small[0] {
+                for sx in 0..small[1] {
+                    let by = (sy * sh + ky) as isize - ph as isize;
+                    let bx = (sx * sw + kx) as isize - pw as isize;
+                    if by < 0 || bx < 0 || by as usize >= big[0] || bx as usize >= big[1] {
+                        continue;
                     }
+                    let (si, bi) = (sy * small[1] + sx, by as usize * big[1] + bx as usize);
+                    let (i, o) = if deconv { (si, bi) } else { (bi, si) };
+                    f(ky * kw + kx, i, o);
                 }
             }
         }
     }
-    y.into_iter().map(|v| v as f32).collect()
+}
+
+/// Conv shapes `[cin, hi, wi] -> [cout, ho, wo]` with each size and the kernel, stride and padding (rows,
+/// cols) drawn from the given ranges, keeping those whose kernel fits the padded input.
+pub(crate) fn conv_shapes(
+    [cin, cout, hi, wi]: [Range<usize>; 4],
+    [kh, kw]: [Range<usize>; 2],
+    [sh, sw]: [Range<usize>; 2],
+    [ph, pw]: [Range<usize>; 2],
+) -> impl Strategy<Value = LayerShape> {
+    ((cin, cout, hi, wi), (kh, kw, sh, sw, ph, pw)).prop_filter_map(
+        "kernel larger than padded input",
+        |((cin, cout, hi, wi), (kh, kw, sh, sw, ph, pw))| {
+            let ho = (hi + 2 * ph).checked_sub(kh)? / sh + 1;
+            let wo = (wi + 2 * pw).checked_sub(kw)? / sw + 1;
+            let spec = ConvSpec {
+                out_channels: cout,
+                kernel: [kh, kw],
+                stride: [sh, sw],
+                padding: [ph, pw],
+            };
+            Some(LayerShape {
+                spec,
+                cin,
+                hi,
+                wi,
+                ho,
+                wo,
+            })
+        },
+    )
 }
 
 /// Deterministic pseudo-random values in [-1, 1).

@@ -21,36 +21,66 @@ fn avx512() -> bool {
     }
 }
 
-/// `dst[qx*S + r] = act(src[r][qx] + bias)` for `qx < dst.len() / S`: `S` column phases interleaved into one
-/// output row with contiguous stores.
-///
-/// # Panics
-/// When a source is shorter than `dst.len() / S`.
-#[inline]
-pub(crate) fn interleave<const S: usize>(src: [&[f32]; S], bias: f32, relu: bool, dst: &mut [f32]) {
-    #[cfg(target_arch = "x86_64")]
-    if avx512() {
-        // SAFETY: the CPU supports AVX-512F (checked just above), the only precondition.
-        unsafe { interleave_avx512(src, bias, relu, dst) };
-        return;
-    }
-    interleave_body(src, bias, relu, dst);
+/// Defines `pub(crate) fn $name`, which runs the `#[inline(always)]` function `$body` compiled with AVX-512F
+/// when the CPU has it (through `$avx`, defined here too) and as built for the baseline otherwise.
+macro_rules! avx512_dispatch {
+    ($(#[$doc:meta])* fn $name:ident<$($g:ident: $gt:ty),*> / $avx:ident ($($a:ident: $t:ty),*) => $body:ident) => {
+        $(#[$doc])*
+        #[inline]
+        pub(crate) fn $name<$(const $g: $gt),*>($($a: $t),*) {
+            #[cfg(target_arch = "x86_64")]
+            if avx512() {
+                // SAFETY: the CPU supports AVX-512F (checked just above), `$avx`'s only precondition.
+                unsafe { $avx($($a),*) };
+                return;
+            }
+            $body($($a),*);
+        }
+
+        #[doc = concat!("[`", stringify!($name), "`] compiled with AVX-512F.")]
+        ///
+        /// # Safety
+        /// The CPU must support AVX-512F (`is_x86_feature_detected!("avx512f")`). There is no precondition on
+        /// the slices: their lengths are checked as in the safe function (a panic, not UB).
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx512f")]
+        unsafe fn $avx<$(const $g: $gt),*>($($a: $t),*) {
+            $body($($a),*);
+        }
+    };
 }
 
-/// [`interleave`] compiled with AVX-512F.
+avx512_dispatch! {
+    /// `dst[qx*S + r] = act(src[r][qx] + bias)` for `qx < dst.len() / S`: `S` column phases interleaved into
+    /// one output row with contiguous stores.
+    ///
+    /// # Panics
+    /// When a source is shorter than `dst.len() / S`.
+    fn interleave<S: usize> / interleave_avx512 (src: [&[f32]; S], bias: f32, relu: bool, dst: &mut [f32])
+        => interleave_body
+}
+
+/// [`interleave`] for a phase count `s` known at run time: phase `r`'s row is `src(r)`. Returns false, and
+/// writes nothing, when `s` is not 1 to 4.
 ///
-/// # Safety
-/// The CPU must support AVX-512F (`is_x86_feature_detected!("avx512f")`). There is no precondition on the
-/// slices: their lengths are checked as in [`interleave`] (a panic, not UB).
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-unsafe fn interleave_avx512<const S: usize>(
-    src: [&[f32]; S],
+/// # Panics
+/// When a source is shorter than `dst.len() / s`.
+#[inline]
+pub(crate) fn interleave_up_to_4<'a>(
+    s: usize,
+    src: impl Fn(usize) -> &'a [f32],
     bias: f32,
     relu: bool,
     dst: &mut [f32],
-) {
-    interleave_body(src, bias, relu, dst);
+) -> bool {
+    match s {
+        1 => interleave([src(0)], bias, relu, dst),
+        2 => interleave([src(0), src(1)], bias, relu, dst),
+        3 => interleave([src(0), src(1), src(2)], bias, relu, dst),
+        4 => interleave([src(0), src(1), src(2), src(3)], bias, relu, dst),
+        _ => return false,
+    }
+    true
 }
 
 #[inline(always)]
@@ -64,30 +94,13 @@ fn interleave_body<const S: usize>(src: [&[f32]; S], bias: f32, relu: bool, dst:
     }
 }
 
-/// `dst[j] = sc * src[j * step]` for `j < dst.len()` (`src` holds at least `(dst.len() - 1) * step + 1`).
-///
-/// # Panics
-/// When `src` is too short.
-#[inline]
-pub(crate) fn gather_scaled(dst: &mut [f32], src: &[f32], step: usize, sc: f32) {
-    #[cfg(target_arch = "x86_64")]
-    if avx512() {
-        // SAFETY: the CPU supports AVX-512F (checked just above), the only precondition.
-        unsafe { gather_scaled_avx512(dst, src, step, sc) };
-        return;
-    }
-    gather_scaled_body(dst, src, step, sc);
-}
-
-/// [`gather_scaled`] compiled with AVX-512F.
-///
-/// # Safety
-/// The CPU must support AVX-512F (`is_x86_feature_detected!("avx512f")`). There is no precondition on the
-/// slices: their lengths are checked as in [`gather_scaled`] (a panic, not UB).
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-unsafe fn gather_scaled_avx512(dst: &mut [f32], src: &[f32], step: usize, sc: f32) {
-    gather_scaled_body(dst, src, step, sc);
+avx512_dispatch! {
+    /// `dst[j] = sc * src[j * step]` for `j < dst.len()` (`src` holds at least `(dst.len() - 1) * step + 1`).
+    ///
+    /// # Panics
+    /// When `src` is too short.
+    fn gather_scaled<> / gather_scaled_avx512 (dst: &mut [f32], src: &[f32], step: usize, sc: f32)
+        => gather_scaled_body
 }
 
 #[inline(always)]
@@ -121,35 +134,17 @@ fn gather_step<const K: usize>(dst: &mut [f32], src: &[f32], sc: f32) {
     }
 }
 
-/// `dst[j] += src[j]`.
-///
-/// # Panics
-/// When the lengths differ.
-#[inline]
-pub(crate) fn add_assign(dst: &mut [f32], src: &[f32]) {
-    assert_eq!(dst.len(), src.len());
-    #[cfg(target_arch = "x86_64")]
-    if avx512() {
-        // SAFETY: the CPU supports AVX-512F (checked just above), the only precondition.
-        unsafe { add_assign_avx512(dst, src) };
-        return;
-    }
-    add_assign_body(dst, src);
-}
-
-/// [`add_assign`] compiled with AVX-512F.
-///
-/// # Safety
-/// The CPU must support AVX-512F (`is_x86_feature_detected!("avx512f")`). There is no precondition on the
-/// slices: their lengths are checked as in [`add_assign`] (a panic, not UB).
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-unsafe fn add_assign_avx512(dst: &mut [f32], src: &[f32]) {
-    add_assign_body(dst, src);
+avx512_dispatch! {
+    /// `dst[j] += src[j]`.
+    ///
+    /// # Panics
+    /// When the lengths differ.
+    fn add_assign<> / add_assign_avx512 (dst: &mut [f32], src: &[f32]) => add_assign_body
 }
 
 #[inline(always)]
 fn add_assign_body(dst: &mut [f32], src: &[f32]) {
+    assert_eq!(dst.len(), src.len());
     dst.iter_mut().zip(src).for_each(|(d, &v)| *d += v);
 }
 
@@ -186,6 +181,16 @@ mod tests {
             for (i, v) in d2.iter().enumerate() {
                 assert_eq!(*v, act(srcs[i % 2][i / 2] + 0.5, relu));
             }
+            for s in 1..=4 {
+                let mut d = vec![f32::NAN; 10 * s];
+                assert!(interleave_up_to_4(s, |r| &srcs[r], 0.5, relu, &mut d));
+                for (i, v) in d.iter().enumerate() {
+                    assert_eq!(*v, act(srcs[i % s][i / s] + 0.5, relu));
+                }
+            }
+            let mut d = vec![f32::NAN; 10];
+            assert!(!interleave_up_to_4(5, |r| &srcs[r % 4], 0.5, relu, &mut d));
+            assert!(d.iter().all(|v| v.is_nan()));
         }
     }
 }

@@ -9,7 +9,7 @@
 
 use super::{DeconvPlan, OutPtr};
 use crate::gemm::{gemm, rm, rm_mut};
-use crate::simd::{act, add_assign, interleave};
+use crate::simd::{act, add_assign, interleave_up_to_4};
 use faer::Par;
 use faer::reborrow::ReborrowMut;
 
@@ -91,13 +91,9 @@ impl DeconvPlan {
                         }
                     }
                     let a = |r: usize| &acc[r * q..(r + 1) * q];
-                    match self.sw {
-                        1 => interleave([a(0)], bias, relu, row),
-                        2 => interleave([a(0), a(1)], bias, relu, row),
-                        3 => interleave([a(0), a(1), a(2)], bias, relu, row),
-                        _ => interleave([a(0), a(1), a(2), a(3)], bias, relu, row),
+                    if interleave_up_to_4(self.sw, a, bias, relu, row) {
+                        continue;
                     }
-                    continue;
                 }
                 row.fill(bias);
                 for ph in phs {

@@ -77,21 +77,12 @@ impl DeconvPlan {
 
     /// [`DeconvPlan::pack_weights_pair`] in shift-group order: block `g.pos + i` is kernel tap `g.w_offs[i]`.
     pub(super) fn pack_shifts(&self, wa: &[f32], wb: &[f32], ca: usize, wt: &mut [f32]) {
-        let (cin, cout, kk) = (self.cin, self.cout, self.kk);
+        let size = self.cout * self.cin;
         wt.fill(0.0);
         for g in self.shifts.iter().flatten() {
             for (i, &t) in g.w_offs.iter().enumerate() {
-                let block = &mut wt[(g.pos + i) * cout * cin..(g.pos + i + 1) * cout * cin];
-                for (co, row) in block.chunks_exact_mut(cin).enumerate() {
-                    let (w, c, k) = if co < ca {
-                        (wa, ca, co)
-                    } else {
-                        (wb, cout - ca, co - ca)
-                    };
-                    for (ci, v) in row.iter_mut().enumerate() {
-                        *v = w[(ci * c + k) * kk + t];
-                    }
-                }
+                let block = &mut wt[(g.pos + i) * size..(g.pos + i + 1) * size];
+                self.pack_tap(wa, wb, ca, t, block);
             }
         }
     }
