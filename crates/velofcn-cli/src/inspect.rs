@@ -1,12 +1,12 @@
 //! `velofcn inspect PATH`: what is in a KITTI tree, a velodyne folder or one scan, and a picture of each scan's
 //! point map (the `d` channel, like the paper's Fig. 1(a)).
 
-use crate::picture::{PlaneStyle, RgbImage, Transfer};
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use std::collections::BTreeMap;
 use std::io::Write;
 use std::path::{Path, PathBuf};
+use velofcn_eval::plot::map_png;
 use velofcn_geom::{Plane, PointMapRef, ProjectionStats, Projector, ProjectorConfig};
 use velofcn_kitti::{Dataset, KittiError, ObjectType, read_labels, read_velodyne};
 
@@ -41,6 +41,11 @@ pub struct InspectArgs {
     #[arg(long, value_name = "SX,SY", default_value = "2,5", value_parser = parse_scale)]
     pub scale: (usize, usize),
 }
+
+/// The d channel's colour scale: log-spaced from this range (darkest) ...
+const D_NEAR_M: f64 = 2.0;
+/// ... to this one (brightest) and beyond.
+const D_FAR_M: f64 = 80.0;
 
 fn parse_scale(s: &str) -> std::result::Result<(usize, usize), String> {
     let (a, b) = s.split_once(',').ok_or("expected SX,SY such as 2,5")?;
@@ -198,12 +203,9 @@ pub fn inspect(args: &InspectArgs, out: &mut impl Write) -> Result<Summary> {
         "{:<10} {:>8} {:>6} {:>24} {:>7}  labels",
         "frame", "points", "NaN", "range min/med/max (m)", "in map"
     )?;
-    // One fixed scale for every frame, so pictures compare: log-spaced from 2 m (blue) to 80 m (red).
-    let d_style = PlaneStyle {
-        range: Some((2.0, 80.0)),
-        transfer: Transfer::Log,
-        ..PlaneStyle::default()
-    };
+    // One fixed scale for every frame, so pictures compare: log-spaced from 2 m (dark) to 80 m (bright).
+    let (near, far) = (D_NEAR_M.ln(), D_FAR_M.ln());
+    let mut log_d = vec![0.0f32; rows * cols];
     let mut scratch = Vec::new();
     let mut sum = Summary::default();
     for item in &items {
@@ -250,15 +252,12 @@ pub fn inspect(args: &InspectArgs, out: &mut impl Write) -> Result<Summary> {
         )?;
         if write_png && sum.pngs.len() < args.png_limit {
             let view = PointMapRef::new(rows, cols, &map)?;
-            let img = RgbImage::from_plane(
-                view.plane(Plane::D),
-                rows,
-                cols,
-                Some(view.plane(Plane::Mask)),
-                &d_style,
-            )?;
+            for (l, d) in log_d.iter_mut().zip(view.plane(Plane::D)) {
+                *l = d.max(1e-3).ln();
+            }
             let path = args.png.join(format!("{}_d.png", item.id));
-            img.scaled(args.scale.0, args.scale.1).save_png(&path)?;
+            let mask = view.plane(Plane::Mask);
+            map_png(&path, "", rows, cols, &log_d, mask, near, far, args.scale)?;
             sum.pngs.push(path);
         }
         sum.frames += 1;

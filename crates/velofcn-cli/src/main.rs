@@ -3,7 +3,6 @@
 //! Each subcommand lives in its own module with a clap `Args` struct and a `run` function.
 
 mod inspect;
-mod picture;
 mod simulate;
 
 use clap::{Parser, Subcommand};
