@@ -26,26 +26,11 @@ use clap::{Parser, ValueEnum};
 use hdrhistogram::Histogram;
 use velofcn_ipc::{Bus, MapPublisher, MapSubscriber, TopicQos, Waiter};
 use velofcn_msgs::FrameHeader;
+use velofcn_trace::monotonic_ns;
 
 const SIZES: [usize; 2] = [256 * 1024, 3 * 1024 * 1024];
 const TOPIC: &str = "bench/transport";
 const STOP: u64 = u64::MAX;
-
-/// CLOCK_MONOTONIC via `clock_gettime` (same clock as the pipeline's stamps).
-fn now_ns() -> u64 {
-    #[repr(C)]
-    struct Ts {
-        s: i64,
-        ns: i64,
-    }
-    unsafe extern "C" {
-        fn clock_gettime(id: i32, tp: *mut Ts) -> i32;
-    }
-    let mut t = Ts { s: 0, ns: 0 };
-    // SAFETY: valid pointer to a 64-bit timespec; CLOCK_MONOTONIC = 1.
-    unsafe { clock_gettime(1, &mut t) };
-    t.s as u64 * 1_000_000_000 + t.ns as u64
-}
 
 /// One-way latency of a 256 KiB and a 3 MiB payload between two processes: iceoryx2 zero-copy shared
 /// memory against a copy through a Unix stream socket, measured in the same run.
@@ -225,7 +210,7 @@ fn run_iox(size: usize, iters: u64, period: Duration, mode: &str) -> Result<[f64
         data[0] = seq as f32;
         data[len - 1] = seq as f32;
         *h = FrameHeader::new(seq, 0, (len / 1024) as u32, 1024, 1);
-        h.sensor_stamp_ns = now_ns();
+        h.sensor_stamp_ns = monotonic_ns();
         publisher.send(loan)?;
         std::thread::sleep(period);
     }
@@ -245,7 +230,7 @@ fn run_uds(size: usize, iters: u64, period: Duration, mode: &str) -> Result<[f64
         buf[16..20].copy_from_slice(&v);
         buf[16 + size - 4..].copy_from_slice(&v);
         buf[0..8].copy_from_slice(&seq.to_le_bytes());
-        buf[8..16].copy_from_slice(&now_ns().to_le_bytes());
+        buf[8..16].copy_from_slice(&monotonic_ns().to_le_bytes());
         stream.write_all(&buf)?;
         std::thread::sleep(period);
     }
@@ -273,7 +258,7 @@ fn child(kind: &str, size: usize, target: &str, spin: bool) -> Result<()> {
     let mut hist = Histogram::<u64>::new_with_bounds(1, 10_000_000_000, 3)?;
     let mut stdout = std::io::stdout();
     let record = |hist: &mut Histogram<u64>, stamp: u64| {
-        hist.saturating_record(now_ns().saturating_sub(stamp).max(1));
+        hist.saturating_record(monotonic_ns().saturating_sub(stamp).max(1));
     };
     match kind {
         "iox" => {
