@@ -33,15 +33,22 @@ pub fn decode_all(pcap: &str, calib_name: &str, config: DecoderConfig) -> (Vec<S
     (scans, src.stats())
 }
 
-/// x, y, z of every point of a binary PCD file (fields x y z first, any others after).
-pub fn read_pcd_xyz(rel: &str) -> Vec<[f32; 3]> {
+/// A binary PCD file's text header and its binary body.
+pub fn read_pcd(rel: &str) -> (String, Vec<u8>) {
     let bytes = std::fs::read(data(rel)).unwrap();
     let marker = b"DATA binary\n";
     let at = bytes
         .windows(marker.len())
         .position(|w| w == marker)
         .unwrap();
-    let header = std::str::from_utf8(&bytes[..at]).unwrap();
+    let header = std::str::from_utf8(&bytes[..at]).unwrap().to_string();
+    (header, bytes[at + marker.len()..].to_vec())
+}
+
+/// x, y, z of every point of a binary PCD file (fields x y z first, any others after).
+pub fn read_pcd_xyz(rel: &str) -> Vec<[f32; 3]> {
+    let (header, body) = read_pcd(rel);
+    let header = header.as_str();
     let mut sizes = Vec::new();
     let mut fields = Vec::new();
     let mut points = 0usize;
@@ -56,7 +63,6 @@ pub fn read_pcd_xyz(rel: &str) -> Vec<[f32; 3]> {
     }
     assert_eq!(&fields[..3], &["x", "y", "z"]);
     let stride: usize = sizes.iter().sum();
-    let body = &bytes[at + marker.len()..];
     assert_eq!(body.len(), stride * points);
     body.chunks_exact(stride)
         .map(|r| {
@@ -141,19 +147,12 @@ pub struct NebulaPoint {
 }
 
 pub fn read_pcd_vlp16(rel: &str) -> Vec<NebulaPoint> {
-    let bytes = std::fs::read(data(rel)).unwrap();
-    let marker = b"DATA binary\n";
-    let at = bytes
-        .windows(marker.len())
-        .position(|w| w == marker)
-        .unwrap();
-    let header = std::str::from_utf8(&bytes[..at]).unwrap();
+    let (header, body) = read_pcd(rel);
     assert!(header.contains(
         "FIELDS x y z intensity return_type channel azimuth elevation distance time_stamp"
     ));
     let f = |r: &[u8], o: usize| f32::from_le_bytes([r[o], r[o + 1], r[o + 2], r[o + 3]]);
-    bytes[at + marker.len()..]
-        .chunks_exact(32)
+    body.chunks_exact(32)
         .map(|r| NebulaPoint {
             xyz: [f(r, 0), f(r, 4), f(r, 8)],
             intensity: r[12],
