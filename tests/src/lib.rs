@@ -229,7 +229,10 @@ pub fn check_service_cli(exe: &str, purpose: &str) {
     assert!(out.status.success());
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains("--config"), "{text}");
-    assert!(text.contains(purpose), "{exe} --help does not say {purpose:?}: {text}");
+    assert!(
+        text.contains(purpose),
+        "{exe} --help does not say {purpose:?}: {text}"
+    );
     let missing = "/nonexistent/velofcn.toml";
     let out = Command::new(exe).args(["--config", missing]).output();
     let out = out.unwrap_or_else(|e| panic!("{exe}: {e}"));

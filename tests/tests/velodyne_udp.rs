@@ -6,10 +6,10 @@
 use std::net::UdpSocket;
 use std::time::{Duration, Instant};
 
+use velofcn_config::PipelineConfig;
 use velofcn_geom::Projector;
 use velofcn_ipc::{Bus, MapSubscriber, Waiter};
 use velofcn_msgs::{POINT_MAP_PLANES, Plane, topics};
-use velofcn_config::PipelineConfig;
 use velofcn_tests::*;
 use velofcn_velodyne::net::{Link, udp_datagram};
 use velofcn_velodyne::{Calibration, DATA_PORT, Pace, PcapSource, ScanSource};

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, bail};
 use clap::ValueEnum;
 use indicatif::{ProgressBar, ProgressStyle};
-use velofcn_detect::{DetectConfig, Detector, PointFitConfig, Refine};
+use velofcn_detector::{DetectConfig, Detector, PointFitConfig, Refine};
 use velofcn_eval::plot::{Fig1, write_fig1};
 use velofcn_eval::{
     Object, RunNames, evaluate, file_safe, parse_object_line, read_objects, result_label,
@@ -92,7 +92,7 @@ pub struct Args {
     pub centre_reach: Option<f64>,
     /// With `--paper-nms`: refit each detection's heading, size and sensor-facing faces to the scan's points
     /// inside it, with the default `[detect.fit]` settings (not in the paper; see
-    /// `velofcn_detect::PointFitConfig`).
+    /// `velofcn_detector::PointFitConfig`).
     #[arg(long, requires = "paper_nms")]
     pub point_fit: bool,
     /// Threads for the network's matrix products (1 = sequential).
@@ -100,7 +100,7 @@ pub struct Args {
     pub threads: usize,
 }
 
-/// How a picked box is made (`velofcn_detect::Refine`).
+/// How a picked box is made (`velofcn_detector::Refine`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 pub enum RefineArg {
     /// The paper: the picked candidate's own corners.

@@ -49,7 +49,9 @@ impl Launcher {
         let (mut config, found) = PipelineConfig::find_and_load(&a.config)?;
         let mut overrides = a.overrides.clone();
         // The stages get the paths as found here, so that they need not search again.
-        overrides.model.get_or_insert_with(|| config.model.path.clone());
+        overrides
+            .model
+            .get_or_insert_with(|| config.model.path.clone());
         overrides.apply(&mut config).map_err(anyhow::Error::msg)?;
         tracing::info!(config = %found.path.display(), from = found.from, model = %config.model.path.display(), "pipeline config");
         let config_path = std::path::absolute(&found.path).unwrap_or(found.path);

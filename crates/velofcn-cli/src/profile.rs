@@ -6,9 +6,9 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::Result;
+use velofcn_config::PipelineConfig;
 use velofcn_ipc::{Bus, ObjectSubscriber, TopicQos, Waiter};
 use velofcn_msgs::{FrameHeader, Tracks, topics};
-use velofcn_config::PipelineConfig;
 use velofcn_trace::{LatencyRecorder, LatencyReport, monotonic_ns};
 
 /// Report the pipeline's latencies.

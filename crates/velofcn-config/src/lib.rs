@@ -11,7 +11,7 @@ mod overrides;
 use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
-use velofcn_detect::{DetectConfig, TrackerConfig};
+use velofcn_detector::{DetectConfig, TrackerConfig};
 use velofcn_geom::ProjectorConfig;
 use velofcn_ipc::TopicQos;
 

@@ -98,7 +98,10 @@ pub fn check_map(header: &FrameHeader, len: usize, planes: usize) -> Result<usiz
 
 /// A point map checked against its header (version, planes, dimensions) and its payload
 /// length, as the one point-map type every stage reads: [`velofcn_geom::PointMapRef`], in place.
-pub fn point_map<'a>(header: &FrameHeader, data: &'a [f32]) -> Result<PointMapRef<'a>, LayoutError> {
+pub fn point_map<'a>(
+    header: &FrameHeader,
+    data: &'a [f32],
+) -> Result<PointMapRef<'a>, LayoutError> {
     check_map(header, data.len(), POINT_MAP_PLANES)?;
     PointMapRef::new(header.rows as usize, header.cols as usize, data).map_err(|_| {
         LayoutError::Length {

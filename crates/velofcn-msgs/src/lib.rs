@@ -28,9 +28,9 @@ pub use layout::{
     BOX_MAP_PLANES, BoxMapView, LayoutError, MAX_DIM, POINT_MAP_PLANES, box_map_len, check_map,
     point_map, point_map_len,
 };
+pub use objects::{Detection, Detections, MAX_DETECTIONS, MAX_TRACKS, Track, Tracks};
 /// The point map's layout, defined once in `velofcn-geom` and re-exported for consumers.
 pub use velofcn_geom::{Plane, PointMapRef};
-pub use objects::{Detection, Detections, MAX_DETECTIONS, MAX_TRACKS, Track, Tracks};
 
 /// The iceoryx2 derive and trait, re-exported so that users of the types need no direct
 /// iceoryx2 dependency to name them.

@@ -28,7 +28,7 @@ pub struct Detection {
     /// Heading about z.
     pub yaw: f32,
     /// Confidence that ranks the detections: the paper's NMS count, or the score of the `[detect.rank]` table (see
-    /// `velofcn_detect::RankConfig`); higher is surer. Comparable within one configuration only.
+    /// `velofcn_detector::RankConfig`); higher is surer. Comparable within one configuration only.
     pub score: f32,
     /// Number of candidate boxes that supported this one in NMS.
     pub support: u32,

@@ -28,13 +28,13 @@ pub mod config;
 mod error;
 pub mod ground;
 pub mod labels;
-pub mod street;
 pub mod objects;
 pub mod raycast;
 pub mod realism;
 pub mod scene;
 pub mod shape;
 mod sim;
+pub mod street;
 mod tree;
 pub mod world;
 

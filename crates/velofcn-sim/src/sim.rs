@@ -3,9 +3,9 @@
 use crate::config::SimConfig;
 use crate::error::SimError;
 use crate::labels::make_labels;
-use crate::street::generate;
 use crate::raycast::{Caster, RayStats};
 use crate::scene::{Scene, SimObject};
+use crate::street::generate;
 use crate::world::World;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;

@@ -24,7 +24,7 @@ pub enum TrainError {
     Kitti(#[from] velofcn_kitti::KittiError),
     /// The detector of the validation AP.
     #[error(transparent)]
-    Detect(#[from] velofcn_detect::DetectError),
+    Detect(#[from] velofcn_detector::DetectError),
     /// A buffer given to the loss has the wrong length.
     #[error("loss buffer `{what}` has {got} values, expected {expected}")]
     Shape {

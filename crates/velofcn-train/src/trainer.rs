@@ -15,7 +15,7 @@ use crate::optim::{OptimConfig, Optimizer};
 use crate::sample::{Sample, TrainFrame};
 use crate::source::FrameSource;
 use crate::val_ap::ApAccumulator;
-use velofcn_detect::{DetectConfig, Detector};
+use velofcn_detector::{DetectConfig, Detector};
 
 /// Everything that defines a run (with the data source's own config, kept by the caller).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

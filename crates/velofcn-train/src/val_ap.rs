@@ -7,7 +7,7 @@
 //! the mean over recall 1/40, 2/40, ..., 1 of the interpolated precision (the highest precision at that recall or
 //! above), in percent. `velofcn eval` gives the devkit's numbers.
 
-use velofcn_detect::Detection;
+use velofcn_detector::Detection;
 use velofcn_geom::{Box3, bev_iou};
 
 /// Recall samples of AP_R40.
@@ -93,7 +93,7 @@ impl ApAccumulator {
 mod tests {
     use super::*;
     use nalgebra::Vector3;
-    use velofcn_detect::DetectionClass;
+    use velofcn_detector::DetectionClass;
 
     fn car(x: f64) -> Box3 {
         Box3::new(Vector3::new(x, 5.0, -0.8), 4.0, 1.7, 1.5, 0.1)

@@ -4,7 +4,7 @@
 
 use anyhow::Result;
 use velofcn_config::PipelineConfig;
-use velofcn_detect::{Detector, Tracker};
+use velofcn_detector::{Detector, Tracker};
 use velofcn_geom::{Box3, PointMapRef};
 use velofcn_ipc::Bus;
 use velofcn_msgs::{BoxMapView, Detection, Detections, Stage, Track, Tracks, point_map};
@@ -47,12 +47,12 @@ fn box_msg(b: &Box3, score: f32, support: u32) -> Detection {
 }
 
 /// A library detection as a message.
-pub fn to_msg(d: &velofcn_detect::Detection) -> Detection {
+pub fn to_msg(d: &velofcn_detector::Detection) -> Detection {
     box_msg(&d.bbox, d.score, d.num_points)
 }
 
 /// A library track as a message (its box's score is 1, its support the track's hits).
-pub fn track_msg(t: &velofcn_detect::Track) -> Track {
+pub fn track_msg(t: &velofcn_detector::Track) -> Track {
     Track {
         id: t.id,
         bbox: box_msg(&t.bbox, 1.0, t.hits),

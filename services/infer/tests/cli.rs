@@ -2,5 +2,8 @@
 
 #[test]
 fn command_line() {
-    velofcn_tests::check_service_cli(env!("CARGO_BIN_EXE_velofcn-infer"), "fully convolutional network");
+    velofcn_tests::check_service_cli(
+        env!("CARGO_BIN_EXE_velofcn-infer"),
+        "fully convolutional network",
+    );
 }

@@ -56,7 +56,7 @@ fn view<'a>(map: &'a velofcn_geom::PointMap, boxes: &'a [f32]) -> DetectIn<'a> {
 #[test]
 fn a_perfect_box_map_gives_the_cars_as_detections_and_tracks() {
     let mut c = PipelineConfig {
-        detect: velofcn_detect::DetectConfig::pipeline(),
+        detect: velofcn_detector::DetectConfig::pipeline(),
         ..PipelineConfig::default()
     };
     c.tracker.min_hits = 1;

@@ -4,15 +4,15 @@
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
-use velofcn_detect::index::{NeighbourIndex, neighbour_counts_naive};
-use velofcn_detect::{DetectConfig, Detector};
+use velofcn_detector::index::{NeighbourIndex, neighbour_counts_naive};
+use velofcn_detector::{DetectConfig, Detector};
 
 #[path = "../tests/support/synth.rs"]
 mod synth;
 
 const PER_CAR: usize = 250;
 
-fn workload(n: usize) -> Vec<velofcn_detect::Candidate> {
+fn workload(n: usize) -> Vec<velofcn_detector::Candidate> {
     let cars = (n * 95 / 100).div_ceil(PER_CAR);
     let (_, mut c) = synth::clustered_candidates(11, cars, PER_CAR, 0.1, n / 20);
     c.truncate(n);

@@ -3,8 +3,8 @@
 //! `perf stat -e task-clock target/release/examples/nms_scaling <candidates> <iters> [count|full|naive]`;
 //! subtract the run with `iters = 0` (the workload's generation) and divide by `iters`.
 
-use velofcn_detect::index::{NeighbourIndex, neighbour_counts_naive};
-use velofcn_detect::{DetectConfig, Detector};
+use velofcn_detector::index::{NeighbourIndex, neighbour_counts_naive};
+use velofcn_detector::{DetectConfig, Detector};
 
 #[path = "../tests/support/synth.rs"]
 mod synth;

@@ -4,7 +4,7 @@
 //! within `thr`; the rest are matched greedily, nearest first.
 
 use std::collections::HashMap;
-use velofcn_detect::Track;
+use velofcn_detector::Track;
 use velofcn_geom::Box3;
 
 #[derive(Debug, Default, Clone, Copy)]

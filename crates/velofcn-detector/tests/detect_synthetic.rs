@@ -5,7 +5,7 @@
 mod maps;
 
 use maps::*;
-use velofcn_detect::{DetectConfig, DetectError, Detector};
+use velofcn_detector::{DetectConfig, DetectError, Detector};
 use velofcn_geom::{PLANES, Plane, PointMapRef};
 
 fn map(data: &[f32], rows: usize, cols: usize) -> PointMapRef<'_> {
@@ -31,12 +31,7 @@ fn perfect_maps_give_back_every_car_once() {
     for seed in 0..6 {
         let (cars, m) = scene(seed, 8);
         let per = points_per_car(&m, cars.len());
-        let dets: Vec<_> = det
-            .detect(m.map.view(), &m.objectness, &m.boxes)
-            .unwrap()
-            .iter()
-            .map(|d| d.bbox)
-            .collect();
+        let dets = detect_boxes(&mut det, &m);
         let (matched, unmatched) = match_bev(&cars, &dets, 0.5);
         assert_eq!(
             unmatched, 0,
@@ -80,9 +75,7 @@ fn nan_cells_are_skipped_and_counted() {
     for (i, &k) in vehicle[10..14].iter().enumerate() {
         m.boxes[(5 + i) * n + k] = f32::INFINITY;
     }
-    let got = det
-        .detect(m.map.view(), &m.objectness, &m.boxes)
-        .unwrap();
+    let got = det.detect(m.map.view(), &m.objectness, &m.boxes).unwrap();
     assert!(
         got.iter()
             .all(|d| d.bbox.center.iter().all(|v| v.is_finite()))
@@ -146,11 +139,7 @@ fn the_threshold_and_min_score_are_honoured() {
         ..Default::default()
     };
     let mut det = Detector::new(cfg).unwrap();
-    assert!(
-        det.detect(m.map.view(), &m.objectness, &m.boxes)
-            .unwrap()
-            .is_empty()
-    );
+    assert!(detect_boxes(&mut det, &m).is_empty());
     assert_eq!(det.stats().candidates, 0);
     // A min score above every car's point count leaves only outliers.
     let cfg = DetectConfig {
@@ -158,18 +147,11 @@ fn the_threshold_and_min_score_are_honoured() {
         ..Default::default()
     };
     let mut det = Detector::new(cfg).unwrap();
-    assert!(
-        det.detect(m.map.view(), &m.objectness, &m.boxes)
-            .unwrap()
-            .is_empty()
-    );
+    assert!(detect_boxes(&mut det, &m).is_empty());
     assert_eq!(det.stats().outliers, det.stats().candidates);
     // Each detection's score is its candidates' count and its support is at most that.
     let mut det = Detector::new(DetectConfig::default()).unwrap();
-    for d in det
-        .detect(m.map.view(), &m.objectness, &m.boxes)
-        .unwrap()
-    {
+    for d in det.detect(m.map.view(), &m.objectness, &m.boxes).unwrap() {
         assert!(d.score >= 5.0 && d.num_points >= 1);
     }
 }

@@ -1,6 +1,6 @@
 //! The detector and tracker on frames of `velofcn-sim` (ray-cast HDL-64E scans), with the perfect network made
 //! by `velofcn_geom::fill_targets` (Cars positive, Vans and Trucks ignored, as in training).
-//! `cargo test -p velofcn-detect --test sim_frames -- --nocapture` prints the counts.
+//! `cargo test -p velofcn-detector --test sim_frames -- --nocapture` prints the counts.
 
 #[path = "support/maps.rs"]
 mod maps;
@@ -8,7 +8,7 @@ mod maps;
 mod mot;
 
 use maps::*;
-use velofcn_detect::{DetectConfig, Detector, PointFitConfig, Tracker, TrackerConfig};
+use velofcn_detector::{DetectConfig, Detector, PointFitConfig, Tracker, TrackerConfig};
 use velofcn_geom::Box3;
 use velofcn_kitti::ObjectType;
 use velofcn_sim::{SimConfig, SimFrame, Simulator};
@@ -72,12 +72,7 @@ fn perfect_network_on_simulated_frames(config: DetectConfig, min_iou: f64) {
         let (cars, _, ignored) = split(&f);
         let m = perfect_maps(&proj, &f.points, &cars, &ignored);
         let per = points_per_car(&m, cars.len());
-        let dets: Vec<Box3> = det
-            .detect(m.map.view(), &m.objectness, &m.boxes)
-            .unwrap()
-            .iter()
-            .map(|d| d.bbox)
-            .collect();
+        let dets = detect_boxes(&mut det, &m);
         let (matched, unmatched) = match_bev(&cars, &dets, 0.5);
         assert_eq!(unmatched, 0, "frame {i}: a duplicate or spurious detection");
         for (c, (mm, &np)) in matched.iter().zip(&per).enumerate() {
@@ -124,9 +119,7 @@ fn tracker_on_a_simulated_sequence() {
             let (cars, ids, ignored) = split(&f);
             let m = perfect_maps(&proj, &f.points, &cars, &ignored);
             let per = points_per_car(&m, cars.len());
-            let dets = det
-                .detect(m.map.view(), &m.objectness, &m.boxes)
-                .unwrap();
+            let dets = det.detect(m.map.view(), &m.objectness, &m.boxes).unwrap();
             let out = tracker.update(dets, k as f64 * 0.1);
             // Truth: the cars the detector can see (>= 5 points in the front view).
             let truth: Vec<(u64, Box3)> = (0..cars.len())

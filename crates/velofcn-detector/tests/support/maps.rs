@@ -168,3 +168,12 @@ pub fn match_bev(
     }
     (m, used.iter().filter(|u| !**u).count())
 }
+
+/// The boxes `det` finds in the perfect maps `m`.
+pub fn detect_boxes(det: &mut velofcn_detector::Detector, m: &PerfectMaps) -> Vec<Box3> {
+    det.detect(m.map.view(), &m.objectness, &m.boxes)
+        .unwrap()
+        .iter()
+        .map(|d| d.bbox)
+        .collect()
+}

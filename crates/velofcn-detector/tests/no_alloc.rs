@@ -29,23 +29,23 @@ static GLOBAL: Counting = Counting;
 /// With the paper's NMS alone, with the point fit, and with the pipeline's stage (fit, gates, ranking).
 #[test]
 fn detect_allocates_nothing_after_warm_up() {
-    let fit = velofcn_detect::DetectConfig {
-        fit: velofcn_detect::PointFitConfig {
+    let fit = velofcn_detector::DetectConfig {
+        fit: velofcn_detector::PointFitConfig {
             enabled: true,
             ..Default::default()
         },
         ..Default::default()
     };
     for config in [
-        velofcn_detect::DetectConfig::default(),
+        velofcn_detector::DetectConfig::default(),
         fit,
-        velofcn_detect::DetectConfig::pipeline(),
+        velofcn_detector::DetectConfig::pipeline(),
     ] {
         check(config);
     }
 }
 
-fn check(config: velofcn_detect::DetectConfig) {
+fn check(config: velofcn_detector::DetectConfig) {
     use maps::*;
     let proj = default_projector();
     let frames: Vec<PerfectMaps> = (0..3)
@@ -57,10 +57,9 @@ fn check(config: velofcn_detect::DetectConfig) {
             perfect_maps(&proj, &pts, &cars, &[])
         })
         .collect();
-    let mut det = velofcn_detect::Detector::new(config).unwrap();
+    let mut det = velofcn_detector::Detector::new(config).unwrap();
     for m in &frames {
-        det.detect(m.map.view(), &m.objectness, &m.boxes)
-            .unwrap();
+        det.detect(m.map.view(), &m.objectness, &m.boxes).unwrap();
     }
     // This test binary runs this one test, so no other thread allocates meanwhile.
     let before = ALLOCS.load(Ordering::SeqCst);

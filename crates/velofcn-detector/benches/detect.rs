@@ -4,7 +4,7 @@
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
-use velofcn_detect::{DetectConfig, Detector, PointFitConfig};
+use velofcn_detector::{DetectConfig, Detector, PointFitConfig};
 use velofcn_kitti::ObjectType;
 use velofcn_sim::{SimConfig, Simulator};
 

@@ -3,8 +3,8 @@
 use crate::error::{DetectError, Result};
 use crate::fit::PointFitter;
 use crate::grid::PointGrid;
-use crate::inside::{InsideTest, extents_at_least};
 use crate::index::{CODE, NeighbourIndex};
+use crate::inside::{InsideTest, extents_at_least};
 use crate::score_order::order_by_score;
 use crate::{Candidate, DetectConfig, DetectStats, Detection, DetectionClass, Refine};
 use nalgebra::Vector3;
@@ -100,9 +100,9 @@ impl Detector {
         boxes: &[f32],
     ) -> Result<&[Detection]> {
         let (rows, cols) = (points.rows(), points.cols());
-        let n = rows
-            .checked_mul(cols)
-            .filter(|n| n.checked_mul(velofcn_geom::PLANES * CODE).is_some() && *n <= u32::MAX as usize);
+        let n = rows.checked_mul(cols).filter(|n| {
+            n.checked_mul(velofcn_geom::PLANES * CODE).is_some() && *n <= u32::MAX as usize
+        });
         let Some(n) = n else {
             return Err(DetectError::BadDimensions {
                 rows,

@@ -1,4 +1,4 @@
-//! # velofcn-detect: from the network's maps to boxes and tracks
+//! # velofcn-detector: from the network's maps to boxes and tracks
 //!
 //! The paper's "Testing Phase", then a tracker for consumers:
 //!
@@ -20,7 +20,7 @@
 //!    or centre distance with a gate, birth after `min_hits`, death after `max_age`, stable ids.
 //!
 //! ```
-//! use velofcn_detect::{DetectConfig, Detector};
+//! use velofcn_detector::{DetectConfig, Detector};
 //! use velofcn_geom::PointMapRef;
 //! let mut det = Detector::new(DetectConfig::default()).unwrap();
 //! let (rows, cols) = (4, 8);
@@ -39,10 +39,10 @@ mod detector;
 mod error;
 mod fit;
 mod grid;
-mod inside;
 pub mod index;
-mod score_order;
+mod inside;
 mod rank;
+mod score_order;
 mod tracker;
 mod types;
 

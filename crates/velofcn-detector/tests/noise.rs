@@ -1,6 +1,6 @@
 //! Robustness of decoding + NMS to an imperfect network: Gaussian noise on the 24 box values of every cell and
 //! a fraction of the valid cells' objectness flipped, on perfect maps made by `velofcn_geom::fill_targets`.
-//! Prints recall and precision as the noise grows (`cargo test -p velofcn-detect --test noise -- --nocapture`)
+//! Prints recall and precision as the noise grows (`cargo test -p velofcn-detector --test noise -- --nocapture`)
 //! and asserts only bounds that hold with a wide margin.
 
 #[path = "support/maps.rs"]
@@ -10,7 +10,7 @@ use maps::*;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
-use velofcn_detect::{DetectConfig, Detector, Refine};
+use velofcn_detector::{DetectConfig, Detector, Refine};
 use velofcn_geom::Box3;
 
 struct Row {

@@ -1,7 +1,7 @@
 //! The tracker on synthetic 10 Hz sequences of cars moving at constant velocity: detections are the true boxes
 //! with Gaussian noise; the hard sequence adds occlusion (a car hidden behind a nearer one on the same bearing is
 //! not detected), random misses and false positives. Prints CLEAR-MOT counts
-//! (`cargo test -p velofcn-detect --test tracking -- --nocapture`).
+//! (`cargo test -p velofcn-detector --test tracking -- --nocapture`).
 
 #[path = "support/mot.rs"]
 mod mot;
@@ -11,7 +11,7 @@ use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
-use velofcn_detect::{Association, Detection, DetectionClass, Tracker, TrackerConfig};
+use velofcn_detector::{Association, Detection, DetectionClass, Tracker, TrackerConfig};
 use velofcn_geom::Box3;
 
 struct Car {

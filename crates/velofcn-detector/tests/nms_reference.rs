@@ -5,8 +5,8 @@
 #[path = "support/synth.rs"]
 mod synth;
 
-use velofcn_detect::index::neighbour_counts_naive;
-use velofcn_detect::{Candidate, DetectConfig, Detector};
+use velofcn_detector::index::neighbour_counts_naive;
+use velofcn_detector::{Candidate, DetectConfig, Detector};
 use velofcn_geom::{Box3, wrap_angle};
 
 /// `(box, score, objectness, num_points)` per detection.
@@ -103,7 +103,7 @@ fn corner_error(b: &Box3, truth: &Box3) -> f64 {
 
 #[test]
 fn mean_refinement_reduces_corner_error_on_a_noisy_cluster() {
-    use velofcn_detect::Refine;
+    use velofcn_detector::Refine;
     let (mut err_none, mut err_mean, mut cars) = (0.0, 0.0, 0);
     for seed in 0..8 {
         // One car, 150 candidates with 15 cm of noise on every corner coordinate.

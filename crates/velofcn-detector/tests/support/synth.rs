@@ -6,7 +6,7 @@ use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
-use velofcn_detect::Candidate;
+use velofcn_detector::Candidate;
 use velofcn_geom::Box3;
 
 /// `cars` non-overlapping cars on a grid 10 m apart, `per_car` candidates each with Gaussian noise `sigma` on
