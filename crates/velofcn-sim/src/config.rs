@@ -44,6 +44,47 @@ pub struct SensorConfig {
     pub detect_range: f64,
     /// Log-normal spread (sigma of the log) of the received signal, which makes the detection edge soft.
     pub signal_noise: f64,
+    /// The ego vehicle's body under the sensor, which blocks the rays that meet it (no return: the real scans'
+    /// empty band at the bottom of the point map). `None`: nothing blocks.
+    pub ego_body: Option<EgoBody>,
+}
+
+/// An axis-aligned box in the sensor frame (x forward, y left, z up, metres; the sensor at the origin), the part
+/// of the ego vehicle that the lowest lasers meet.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EgoBody {
+    /// The corner with the smallest x, y and z.
+    pub min: [f64; 3],
+    /// The corner with the largest x, y and z.
+    pub max: [f64; 3],
+}
+
+impl EgoBody {
+    /// KITTI's car under its HDL-64E, fitted to the lowest laser seen in 33 real scans (13 training, 20 testing):
+    /// about -20.1 degrees straight ahead (the hood ends 2.0 m ahead, 0.75 m below the sensor), -17.7 degrees
+    /// behind (the trunk ends 2.3 m behind) and none blocked to the sides (the body is 1.8 m wide).
+    pub const KITTI: EgoBody = EgoBody {
+        min: [-2.3, -0.9, -1.5],
+        max: [2.04, 0.9, -0.75],
+    };
+
+    /// Whether the ray from the origin along `dir` meets the box (slab test; the origin is outside the box).
+    pub fn blocks(&self, dir: [f64; 3]) -> bool {
+        let (mut near, mut far) = (0.0f64, f64::INFINITY);
+        for ((&d, &lo), &hi) in dir.iter().zip(&self.min).zip(&self.max) {
+            if d.abs() < 1e-12 {
+                if 0.0 < lo || 0.0 > hi {
+                    return false;
+                }
+                continue;
+            }
+            let (a, b) = (lo / d, hi / d);
+            near = near.max(a.min(b));
+            far = far.min(a.max(b));
+        }
+        near <= far
+    }
 }
 
 impl Default for SensorConfig {
@@ -57,6 +98,7 @@ impl Default for SensorConfig {
             dropout: 0.02,
             detect_range: 210.0,
             signal_noise: 0.35,
+            ego_body: Some(EgoBody::KITTI),
         }
     }
 }
@@ -129,5 +171,33 @@ impl Default for LabelConfig {
             dontcare_below_px: 12.0,
             dontcare_beyond_m: 75.0,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ray(azimuth_deg: f64, elevation_deg: f64) -> [f64; 3] {
+        let (a, e) = (azimuth_deg.to_radians(), elevation_deg.to_radians());
+        [e.cos() * a.cos(), e.cos() * a.sin(), e.sin()]
+    }
+
+    #[test]
+    fn the_kitti_body_blocks_the_low_rays_ahead_and_behind_only() {
+        let b = EgoBody::KITTI;
+        // Ahead: the hood ends 2.04 m out, 0.75 m down (atan = 20.2 degrees).
+        assert!(b.blocks(ray(0.0, -24.71)));
+        assert!(b.blocks(ray(0.0, -20.69)));
+        assert!(!b.blocks(ray(0.0, -19.67)));
+        // Behind: 2.3 m back (18.1 degrees).
+        assert!(b.blocks(ray(180.0, -18.56)));
+        assert!(!b.blocks(ray(180.0, -17.63)));
+        // To the side the lowest laser passes over the 0.9 m half-width.
+        assert!(!b.blocks(ray(90.0, -24.71)));
+        assert!(!b.blocks(ray(-45.0, -24.71)));
+        // Upward and level rays never meet it.
+        assert!(!b.blocks(ray(0.0, 2.0)));
+        assert!(!b.blocks(ray(0.0, 0.0)));
     }
 }

@@ -38,7 +38,9 @@ pub mod street;
 mod tree;
 pub mod world;
 
-pub use config::{HDL64E_ELEVATIONS_DEG, LabelConfig, SceneConfig, SensorConfig, SimConfig};
+pub use config::{
+    EgoBody, HDL64E_ELEVATIONS_DEG, LabelConfig, SceneConfig, SensorConfig, SimConfig,
+};
 pub use error::SimError;
 pub use raycast::{Caster, RayStats};
 pub use scene::{Scene, SimObject};

@@ -84,12 +84,14 @@ pub struct Caster {
     masks: Vec<u64>,
     touched: Vec<u32>,
     stats: Vec<RayStats>,
+    /// Per column, bit `l` set where laser `l`'s ray meets the ego body (fixed to the sensor, so computed once).
+    ego: Vec<u64>,
 }
 
 impl Caster {
     /// A caster for `cfg`; the caller has validated it (at most 64 ascending elevations, firings > 0).
     pub fn new(cfg: &SensorConfig) -> Self {
-        let lasers = cfg
+        let lasers: Vec<Laser> = cfg
             .elevations_deg
             .iter()
             .map(|d| {
@@ -103,16 +105,31 @@ impl Caster {
             })
             .collect();
         let n = cfg.firings_per_turn.max(1);
-        let cols = (0..n)
+        let cols: Vec<[f64; 3]> = (0..n)
             .map(|c| {
                 let a = -PI + (c as f64 + 0.5) * TAU / n as f64;
                 [a.cos(), a.sin(), a]
+            })
+            .collect();
+        let ego = cols
+            .iter()
+            .map(|&[ux, uy, _]| {
+                let mut bits = 0u64;
+                if let Some(body) = &cfg.ego_body {
+                    for (l, la) in lasers.iter().enumerate() {
+                        if body.blocks([la.cos * ux, la.cos * uy, la.sin]) {
+                            bits |= 1 << l;
+                        }
+                    }
+                }
+                bits
             })
             .collect();
         Self {
             cfg: cfg.clone(),
             lasers,
             cols,
+            ego,
             culls: Vec::new(),
             sectors: vec![Vec::new(); SECTORS],
             global: Vec::new(),
@@ -159,7 +176,7 @@ impl Caster {
                 }
                 self.primitive_column(scene, i, cull, [ux, uy], rng);
             }
-            self.finish_column([ux, uy], rng, out);
+            self.finish_column(c, [ux, uy], rng, out);
         }
     }
 
@@ -321,9 +338,20 @@ impl Caster {
         }
     }
 
-    fn finish_column(&mut self, u: [f64; 2], rng: &mut ChaCha8Rng, out: &mut Vec<[f32; 4]>) {
+    fn finish_column(
+        &mut self,
+        c: usize,
+        u: [f64; 2],
+        rng: &mut ChaCha8Rng,
+        out: &mut Vec<[f32; 4]>,
+    ) {
         let cfg = &self.cfg;
-        for (b, la) in self.best.iter().zip(&self.lasers) {
+        let ego = self.ego[c];
+        for (l, (b, la)) in self.best.iter().zip(&self.lasers).enumerate() {
+            if ego >> l & 1 == 1 {
+                // The ego vehicle's body takes the pulse: nothing beyond it is seen.
+                continue;
+            }
             if b.geo_owner != NO_OWNER {
                 self.stats[b.geo_owner as usize].visible += 1;
             }

@@ -91,6 +91,16 @@ fn validate(cfg: &SimConfig) -> Result<(), SimError> {
         "must be in (0, 10) metres",
     )?;
     check(s.max_range > 1.0, "sensor.max_range", "must exceed 1 metre")?;
+    if let Some(b) = &s.ego_body {
+        let ordered =
+            (0..3).all(|k| b.min[k].is_finite() && b.max[k].is_finite() && b.min[k] < b.max[k]);
+        let outside = (0..3).any(|k| b.min[k] > 0.0 || b.max[k] < 0.0);
+        check(
+            ordered && outside,
+            "sensor.ego_body",
+            "needs finite min < max on each axis, and the sensor (the origin) outside the box",
+        )?;
+    }
     check(
         s.range_noise_sd >= 0.0,
         "sensor.range_noise_sd",

@@ -369,3 +369,45 @@ fn foliage_is_noisy_and_partly_transparent() {
         .fold((f32::MAX, f32::MIN), |(a, b), &x| (a.min(x), b.max(x)));
     assert!(hi - lo > 0.8, "crown returns span {lo}..{hi}");
 }
+
+/// Elevations (degrees) of the points of a scan within `half` degrees of azimuth `at`.
+fn elevations_near(points: &[[f32; 4]], at: f64, half: f64) -> Vec<f64> {
+    points
+        .iter()
+        .filter_map(|p| {
+            let (x, y, z) = (p[0] as f64, p[1] as f64, p[2] as f64);
+            let mut d = y.atan2(x).to_degrees() - at;
+            d = (d + 540.0) % 360.0 - 180.0;
+            (d.abs() < half).then(|| z.atan2(x.hypot(y)).to_degrees())
+        })
+        .collect()
+}
+
+#[test]
+fn the_ego_body_empties_the_lowest_rows_ahead_as_in_kitti() {
+    let with = Simulator::new(SimConfig::default(), 5)
+        .unwrap()
+        .frame(0)
+        .points;
+    let mut bare = SimConfig::default();
+    bare.sensor.ego_body = None;
+    let without = Simulator::new(bare, 5).unwrap().frame(0).points;
+    let lowest = |pts: &[[f32; 4]], at| {
+        elevations_near(pts, at, 3.0)
+            .into_iter()
+            .fold(f64::INFINITY, f64::min)
+    };
+    // Straight ahead the real scans' lowest return is at about -20.1 degrees: the hood takes the rest.
+    assert!(lowest(&with, 0.0) > -20.3, "{}", lowest(&with, 0.0));
+    assert!(lowest(&without, 0.0) < -24.0, "{}", lowest(&without, 0.0));
+    // To the sides every laser still reaches the ground.
+    assert!(lowest(&with, 90.0) < -24.0, "{}", lowest(&with, 90.0));
+    assert!(with.len() < without.len());
+    // An ego body around the sensor is refused.
+    let mut bad = SimConfig::default();
+    bad.sensor.ego_body = Some(velofcn_sim::EgoBody {
+        min: [-1.0; 3],
+        max: [1.0; 3],
+    });
+    assert!(Simulator::new(bad, 5).is_err());
+}
