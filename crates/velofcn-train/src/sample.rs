@@ -96,6 +96,17 @@ impl Sample {
         frame: &TrainFrame,
         t: &RigidTransform,
     ) -> Result<TargetStats> {
+        self.fill_with(projector, frame, t, |_| {})
+    }
+
+    /// [`Sample::fill`], with `edit` applied to the projected map before the targets are made (the ray drop).
+    pub fn fill_with(
+        &mut self,
+        projector: &Projector,
+        frame: &TrainFrame,
+        t: &RigidTransform,
+        edit: impl FnOnce(&mut [f32]),
+    ) -> Result<TargetStats> {
         let (points, truth): (&[[f32; 4]], &GroundTruth) = if t.is_identity() {
             (&frame.points, &frame.truth)
         } else {
@@ -111,6 +122,7 @@ impl Sample {
             (&self.points, &self.truth)
         };
         projector.project_into(points, &mut self.map)?;
+        edit(&mut self.map);
         let view = PointMapRef::new(self.rows, self.cols, &self.map)?;
         self.stats = fill_targets(
             view,

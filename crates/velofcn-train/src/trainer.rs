@@ -12,6 +12,7 @@ use crate::augment::{AugmentConfig, RigidTransform};
 use crate::error::{Result, TrainError};
 use crate::loss::{Loss, LossConfig, LossParts};
 use crate::optim::{OptimConfig, Optimizer};
+use crate::raydrop::{RayDrop, RayDropConfig};
 use crate::sample::{Sample, TrainFrame};
 use crate::source::FrameSource;
 use crate::val_ap::ApAccumulator;
@@ -41,6 +42,8 @@ pub struct TrainConfig {
     pub augment: AugmentConfig,
     /// Optimizer and schedule.
     pub optim: OptimConfig,
+    /// Ray drop and range noise on the projected maps (not in the paper; off by default).
+    pub raydrop: RayDropConfig,
 }
 
 impl Default for TrainConfig {
@@ -56,6 +59,7 @@ impl Default for TrainConfig {
             loss: LossConfig::default(),
             augment: AugmentConfig::default(),
             optim: OptimConfig::default(),
+            raydrop: RayDropConfig::default(),
         }
     }
 }
@@ -73,6 +77,7 @@ impl TrainConfig {
         Projector::new(self.projector)?;
         self.loss.validate()?;
         self.augment.validate()?;
+        self.raydrop.validate()?;
         self.optim.validate()
     }
 }
@@ -129,6 +134,7 @@ pub struct Trainer {
     opt: Optimizer,
     n_bar: f64,
     projector: Projector,
+    raydrop: RayDrop,
     ctx: TrainContext,
     grads: Gradients,
     samples: Vec<Sample>,
@@ -234,7 +240,9 @@ impl Trainer {
         let projector = Projector::new(cfg.projector)?;
         let (h, w, b) = (projector.rows(), projector.cols(), cfg.batch);
         let n = h * w;
+        let raydrop = RayDrop::new(cfg.raydrop.clone(), &projector)?;
         Ok(Self {
+            raydrop,
             ctx: TrainContext::new(&cfg.model, b, h, w)?,
             grads: Gradients::zeros(&cfg.model),
             samples: (0..b).map(|_| Sample::new(h, w)).collect(),
@@ -306,7 +314,12 @@ impl Trainer {
             let g = self.opt.t * b as u64 + slot as u64;
             let (i, t) = self.schedule(g, len);
             source.frame(i, &mut self.frame)?;
-            self.samples[slot].fill(&self.projector, &self.frame, &t)?;
+            let mut rng = ChaCha8Rng::seed_from_u64(self.cfg.seed ^ 0x7a9d_0d20_9000);
+            rng.set_stream(g);
+            let raydrop = &self.raydrop;
+            self.samples[slot].fill_with(&self.projector, &self.frame, &t, |map| {
+                raydrop.apply(map, &mut rng);
+            })?;
             self.input[slot * 2 * n..(slot + 1) * 2 * n]
                 .copy_from_slice(self.samples[slot].input());
         }
