@@ -3,23 +3,31 @@
 
 use std::path::Path;
 
-use velofcn_kitti::{Calib, Dataset, Label, ObjectType};
+use velofcn_kitti::{Calib, Dataset, KITTI_IMAGE_SIZE, Label, ObjectType};
 
 use crate::error::Result;
-use crate::sample::{GroundTruth, TrainFrame};
+use crate::sample::{GroundTruth, LabelledView, TrainFrame};
 use crate::source::FrameSource;
 
 /// The ground truth of KITTI labels in the lidar frame: Car boxes positive, Van and Truck boxes ignored (paper,
-/// "Experiments"); every other class is background like the rest of the scene.
+/// "Experiments"); every other class is background like the rest of the scene, but only where labels exist: points
+/// outside the camera image or inside a DontCare box carry no loss ([`LabelledView`]).
 pub fn truth_from_labels(labels: &[Label], calib: &Calib) -> GroundTruth {
     let mut t = GroundTruth::default();
+    let mut dont_care = Vec::new();
     for l in labels {
         match l.kind {
             ObjectType::Car => t.cars.push(calib.label_to_box(l)),
             ObjectType::Van | ObjectType::Truck => t.ignored.push(calib.label_to_box(l)),
+            ObjectType::DontCare => dont_care.push(l.bbox),
             _ => {}
         }
     }
+    t.labelled = Some(LabelledView {
+        calib: *calib,
+        image_size: KITTI_IMAGE_SIZE,
+        dont_care,
+    });
     t
 }
 
@@ -125,5 +133,52 @@ mod tests {
         let one = KittiSource::open(&fixtures(), Some(&list)).unwrap();
         assert_eq!(one.len(), 1);
         std::fs::remove_file(&list).ok();
+    }
+
+    /// Cells outside the camera's view, and in DontCare boxes, carry no loss: only the image's part of the map is
+    /// labelled. Checked cell by cell against the calibration, with and without an augmentation.
+    #[test]
+    fn only_the_labelled_view_is_taught_as_background() {
+        let mut src = KittiSource::open(&fixtures(), None).unwrap();
+        let proj = Projector::new(ProjectorConfig::default()).unwrap();
+        let n = proj.rows() * proj.cols();
+        let mut sample = Sample::new(proj.rows(), proj.cols());
+        let mut frame = TrainFrame::default();
+        let mut saw_dont_care = false;
+        for i in 0..src.len() {
+            src.frame(i, &mut frame).unwrap();
+            let view = frame.truth.labelled.clone().unwrap();
+            saw_dont_care |= !view.dont_care.is_empty();
+            for t in [
+                RigidTransform::identity(),
+                RigidTransform::new(0.0, 0.0, 0.1, nalgebra::Vector3::new(1.0, 0.5, 0.0)),
+            ] {
+                sample.fill(&proj, &frame, &t).unwrap();
+                let (mut outside, mut bg) = (0, 0);
+                for k in 0..n {
+                    let p = |pl: velofcn_geom::Plane| sample.map[pl.index() * n + k] as f64;
+                    use velofcn_geom::Plane::{X, Y, Z};
+                    let back = t.rotation.transpose()
+                        * (nalgebra::Vector3::new(p(X), p(Y), p(Z)) - t.translation);
+                    match sample.labels[k] {
+                        velofcn_geom::CellLabel::Background => {
+                            assert!(
+                                view.covers(&back),
+                                "cell {k} taught as background outside the view"
+                            );
+                            bg += 1;
+                        }
+                        velofcn_geom::CellLabel::Ignore if !view.covers(&back) => outside += 1,
+                        _ => {}
+                    }
+                }
+                // The map spans +-45 degrees, the image about +-41: a band at each side is ignored.
+                assert!(
+                    outside > n / 50 && bg > n / 4,
+                    "{outside} ignored outside, {bg} background"
+                );
+            }
+        }
+        assert!(saw_dont_care, "the fixtures hold DontCare boxes");
     }
 }

@@ -39,7 +39,7 @@ pub use kitti::{KittiSource, truth_from_labels};
 pub use loss::{Loss, LossConfig, LossParts, cell_weights};
 pub use optim::{OptimConfig, OptimKind, Optimizer};
 pub use raydrop::{RayDrop, RayDropConfig};
-pub use sample::{GroundTruth, Sample, TrainFrame};
+pub use sample::{GroundTruth, LabelledView, Sample, TrainFrame};
 pub use sim::{SimDataConfig, SimSource, truth_from_sim};
 pub use source::{FrameSource, MemorySource, crop_to_front};
 pub use trainer::{DatasetStats, StepReport, TrainConfig, Trainer, ValReport, dataset_stats};

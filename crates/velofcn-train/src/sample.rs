@@ -8,6 +8,10 @@ use velofcn_geom::{
     Box3, CellLabel, ENCODING_LEN, PLANES, PointMapRef, Projector, TargetStats, fill_targets,
 };
 
+use nalgebra::Vector3;
+use velofcn_geom::Plane;
+use velofcn_kitti::Calib;
+
 use crate::augment::RigidTransform;
 use crate::error::Result;
 
@@ -18,6 +22,35 @@ pub struct GroundTruth {
     pub cars: Vec<Box3>,
     /// Boxes whose points carry no loss (Van, Truck).
     pub ignored: Vec<Box3>,
+    /// Where the labels are valid; points outside carry no loss. `None`: everywhere (the simulator labels every
+    /// object).
+    pub labelled: Option<LabelledView>,
+}
+
+/// The part of a KITTI scan that its labels cover: the left colour camera's horizontal field of view (about +-41
+/// degrees of azimuth, where the point map spans +-45), less its DontCare boxes. A car outside it is unlabelled, not
+/// background. Points above or below the image stay labelled: a car there is labelled, truncated.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LabelledView {
+    /// The frame's calibration (velodyne to image through P2).
+    pub calib: Calib,
+    /// The image size, pixels.
+    pub image_size: (u32, u32),
+    /// DontCare boxes `[left, top, right, bottom]`, pixels.
+    pub dont_care: Vec<[f64; 4]>,
+}
+
+impl LabelledView {
+    /// Whether a lidar-frame point lies in front of the camera, within the image's columns, and outside every
+    /// DontCare box.
+    pub fn covers(&self, p: &Vector3<f64>) -> bool {
+        let Some([u, v]) = self.calib.project_to_image(p) else {
+            return false;
+        };
+        let w = f64::from(self.image_size.0);
+        let inside = |b: &[f64; 4]| u >= b[0] && u <= b[2] && v >= b[1] && v <= b[3];
+        (0.0..w).contains(&u) && !self.dont_care.iter().any(inside)
+    }
 }
 
 /// A raw training frame: the scan and its ground truth, before augmentation and projection.
@@ -27,6 +60,31 @@ pub struct TrainFrame {
     pub points: Vec<[f32; 4]>,
     /// Its boxes.
     pub truth: GroundTruth,
+}
+
+/// Background cells whose point (mapped back through `t`, to the frame the calibration describes) lies outside
+/// `view` become [`CellLabel::Ignore`].
+fn ignore_unlabelled(
+    map: &[f32],
+    labels: &mut [CellLabel],
+    stats: &mut TargetStats,
+    view: &LabelledView,
+    t: &RigidTransform,
+) {
+    let n = labels.len();
+    let at = |p: Plane, k: usize| f64::from(map[p.index() * n + k]);
+    let back = t.rotation.transpose();
+    for (k, label) in labels.iter_mut().enumerate() {
+        if *label != CellLabel::Background {
+            continue;
+        }
+        let p = Vector3::new(at(Plane::X, k), at(Plane::Y, k), at(Plane::Z, k));
+        if !view.covers(&(back * (p - t.translation))) {
+            *label = CellLabel::Ignore;
+            stats.background -= 1;
+            stats.ignored += 1;
+        }
+    }
 }
 
 /// Preallocated buffers of one sample at `rows x cols`; [`Sample::fill`] reuses them.
@@ -119,6 +177,7 @@ impl Sample {
             self.truth
                 .ignored
                 .extend(frame.truth.ignored.iter().map(|b| t.apply_box(b)));
+            self.truth.labelled.clone_from(&frame.truth.labelled);
             (&self.points, &self.truth)
         };
         projector.project_into(points, &mut self.map)?;
@@ -132,6 +191,9 @@ impl Sample {
             &mut self.boxes,
             &mut self.owner,
         )?;
+        if let Some(view) = &truth.labelled {
+            ignore_unlabelled(&self.map, &mut self.labels, &mut self.stats, view, t);
+        }
         self.cells_per_car.clear();
         self.cells_per_car.resize(truth.cars.len(), 0);
         for &o in &self.owner {

@@ -129,6 +129,10 @@ pub fn toy_frame(proj: &ProjectorConfig, i: usize) -> TrainFrame {
     let all: Vec<Box3> = cars.iter().chain(&ignored).copied().collect();
     TrainFrame {
         points: cast_scene(proj, 2, &all),
-        truth: GroundTruth { cars, ignored },
+        truth: GroundTruth {
+            cars,
+            ignored,
+            labelled: None,
+        },
     }
 }
