@@ -39,14 +39,10 @@ impl AugmentConfig {
     /// Rejects negative or non-finite ranges and tilts of 10 degrees or more.
     pub fn validate(&self) -> Result<()> {
         let bad = |field, reason: String| Err(TrainError::Config { field, reason });
-        for (field, v) in [
+        crate::error::check_non_negative(&[
             ("augment.max_yaw_deg", self.max_yaw_deg),
             ("augment.max_tilt_deg", self.max_tilt_deg),
-        ] {
-            if !(v.is_finite() && v >= 0.0) {
-                return bad(field, format!("must be >= 0, got {v}"));
-            }
-        }
+        ])?;
         if self.max_tilt_deg >= 10.0 {
             return bad(
                 "augment.max_tilt_deg",

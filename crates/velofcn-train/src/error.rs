@@ -58,3 +58,16 @@ pub enum TrainError {
 
 /// Result with [`TrainError`].
 pub type Result<T, E = TrainError> = std::result::Result<T, E>;
+
+/// The first of `fields` that is negative or not finite, as a config error naming its key.
+pub(crate) fn check_non_negative(fields: &[(&'static str, f64)]) -> Result<()> {
+    for &(field, v) in fields {
+        if !(v.is_finite() && v >= 0.0) {
+            return Err(TrainError::Config {
+                field,
+                reason: format!("must be >= 0, got {v}"),
+            });
+        }
+    }
+    Ok(())
+}

@@ -60,15 +60,10 @@ impl RayDropConfig {
                 return bad(field, format!("must be in [0, 1], got {v}"));
             }
         }
-        for (field, v) in [
+        crate::error::check_non_negative(&[
             ("raydrop.range_noise_sd", self.range_noise_sd),
             ("raydrop.row_bias_sd", self.row_bias_sd),
-        ] {
-            if !(v.is_finite() && v >= 0.0) {
-                return bad(field, format!("must be >= 0, got {v}"));
-            }
-        }
-        Ok(())
+        ])
     }
 }
 

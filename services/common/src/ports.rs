@@ -20,6 +20,19 @@ use velofcn_trace::monotonic_ns;
 use crate::runtime::StageEnv;
 use crate::stage::{InCounts, InFrame, Input, Next, OutCounts, Output};
 
+/// What `take` finds queued; if nothing, waits once (`wait`, bounded by its timeout) and takes again.
+fn take_or_wait<Q, F>(
+    q: &mut Q,
+    mut take: impl FnMut(&mut Q) -> Result<Option<F>, IpcError>,
+    wait: impl Fn(&Q) -> Result<(), IpcError>,
+) -> Result<Option<F>, IpcError> {
+    if let Some(f) = take(q)? {
+        return Ok(Some(f));
+    }
+    wait(q)?;
+    take(q)
+}
+
 /// A frame received now (its header from `header`), or [`Next::Idle`] if none came.
 fn taken<F>(frame: Option<F>, header: impl Fn(&F) -> FrameHeader, counts: InCounts) -> Next<F> {
     match frame {
@@ -68,12 +81,9 @@ impl Input for NewestPointMap {
     type Frame<'a> = MapSample;
 
     fn next(&mut self, _: &StageEnv, timeout: Duration) -> Result<Next<MapSample>> {
-        let mut newest = self.drain()?;
-        if newest.is_none() {
-            let mut woke = [false];
-            self.waiter.wait_into(&[&self.sub], timeout, &mut woke)?;
-            newest = self.drain()?;
-        }
+        let newest = take_or_wait(self, Self::drain, |s| {
+            s.waiter.wait_into(&[&s.sub], timeout, &mut [false])
+        })?;
         let counts = self.counts();
         Ok(taken(newest, |f| *f.header(), counts))
     }
@@ -158,13 +168,10 @@ impl Input for JoinBoxMap {
     type Frame<'a> = Joined;
 
     fn next(&mut self, _: &StageEnv, timeout: Duration) -> Result<Next<Joined>> {
-        let mut joined = self.join()?;
-        if joined.is_none() {
-            let mut woke = [false, false];
-            self.waiter
-                .wait_into(&[&self.boxes, &self.points], timeout, &mut woke)?;
-            joined = self.join()?;
-        }
+        let joined = take_or_wait(self, Self::join, |s| {
+            s.waiter
+                .wait_into(&[&s.boxes, &s.points], timeout, &mut [false; 2])
+        })?;
         let counts = self.counts();
         Ok(taken(joined, |f| *f.boxes.header(), counts))
     }
