@@ -425,4 +425,4 @@ pub fn average_precision(curve: &[f64; N_SAMPLE_PTS]) -> (f64, f64) {
 }
 
 #[cfg(test)]
-mod tests;
+pub(crate) mod tests;

@@ -3,33 +3,14 @@
 
 use super::*;
 use crate::devkit::eval_class;
+use crate::devkit::tests::{car, det, obj as devkit_obj};
 use crate::{Kind, average_precision};
 
+/// A labelled object occluded at level `occluded`.
 fn obj(kind: Kind, bbox: [f64; 4], loc: [f64; 3], occluded: i32) -> Object {
     Object {
-        kind,
-        truncated: 0.0,
         occluded,
-        alpha: 0.3,
-        bbox,
-        dimensions: [1.5, 1.7, 4.0],
-        location: loc,
-        rotation_y: 0.2,
-        score: 0.0,
-    }
-}
-
-fn car(bbox: [f64; 4], loc: [f64; 3]) -> Object {
-    obj(Kind::Car, bbox, loc, 0)
-}
-
-fn det(of: &Object, score: f64) -> Object {
-    Object {
-        kind: Kind::Car,
-        score,
-        truncated: -1.0,
-        occluded: -1,
-        ..*of
+        ..devkit_obj(kind, bbox, loc, 0.0)
     }
 }
 

@@ -6,7 +6,8 @@ use super::*;
 use crate::report::evaluate;
 use proptest::prelude::*;
 
-fn obj(kind: Kind, bbox: [f64; 4], loc: [f64; 3], score: f64) -> Object {
+/// A labelled object (also used by the all-points AP's tests).
+pub(crate) fn obj(kind: Kind, bbox: [f64; 4], loc: [f64; 3], score: f64) -> Object {
     Object {
         kind,
         truncated: 0.0,
@@ -20,11 +21,13 @@ fn obj(kind: Kind, bbox: [f64; 4], loc: [f64; 3], score: f64) -> Object {
     }
 }
 
-fn car(bbox: [f64; 4], loc: [f64; 3]) -> Object {
+/// A visible car.
+pub(crate) fn car(bbox: [f64; 4], loc: [f64; 3]) -> Object {
     obj(Kind::Car, bbox, loc, 0.0)
 }
 
-fn det(of: &Object, score: f64) -> Object {
+/// A detection of `of` with `score`.
+pub(crate) fn det(of: &Object, score: f64) -> Object {
     Object {
         kind: Kind::Car,
         score,
