@@ -12,6 +12,7 @@ mod demo;
 mod eval;
 mod launch;
 mod profile;
+mod realism;
 mod train;
 
 #[derive(Parser)]
@@ -39,6 +40,8 @@ enum Command {
     Eval(eval::Args),
     // About and long help come from `InspectArgs` (a doc comment here would replace them).
     Inspect(inspect::InspectArgs),
+    // About and long help come from `realism::Args`.
+    Realism(realism::Args),
     // About and long help come from `simulate::Args`.
     Simulate(simulate::Args),
     /// Train the network on simulated scans or a KITTI training/ tree (config/train.toml).
@@ -58,6 +61,7 @@ fn main() -> anyhow::Result<()> {
         Command::Profile(a) => profile::run(a),
         Command::Eval(args) => eval::run(args),
         Command::Inspect(a) => inspect::run(a),
+        Command::Realism(a) => realism::run(a),
         Command::Simulate(a) => simulate::run(a),
         Command::Train(a) => train::run(a),
     }

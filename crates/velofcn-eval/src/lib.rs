@@ -38,6 +38,7 @@ mod object;
 mod overlap;
 pub mod plot;
 mod read;
+pub mod realism;
 mod report;
 
 pub use allpoints::{AllPoints, all_points, interpolated_precision};
@@ -47,6 +48,7 @@ pub use names::{RunNames, file_safe};
 pub use object::{Kind, Object};
 pub use overlap::{Criterion, Metric, image_overlap, overlap};
 pub use read::{parse_object_line, read_objects};
+pub use realism::{RealismError, RealismReport, measure_tree};
 pub use report::{
     DifficultyResult, MIN_OVERLAPS, MetricResult, ModerateRecall, Report, evaluate, recall_samples,
 };
