@@ -76,42 +76,29 @@ pub struct Args {
     quiet: bool,
 }
 
+/// `*dst = v` when the flag was given.
+fn set<T: Clone>(dst: &mut T, v: &Option<T>) {
+    if let Some(v) = v {
+        *dst = v.clone();
+    }
+}
+
 fn apply_flags(f: &mut TrainFile, a: &Args) {
     let t = &mut f.train;
-    if let Some(v) = a.steps {
-        t.steps = v;
-    }
-    if let Some(v) = a.seed {
-        t.seed = v;
-    }
-    if let Some(v) = a.batch {
-        t.batch = v;
-    }
-    if let Some(v) = a.lr {
-        t.optim.lr = v;
-    }
-    if let Some(v) = a.val_every {
-        t.val_every = v;
-    }
+    set(&mut t.steps, &a.steps);
+    set(&mut t.seed, &a.seed);
+    set(&mut t.batch, &a.batch);
+    set(&mut t.optim.lr, &a.lr);
+    set(&mut t.val_every, &a.val_every);
     let r = &mut f.run;
-    if let Some(v) = &a.out {
-        r.out = v.clone();
-    }
-    if let Some(v) = a.max_minutes {
-        r.max_minutes = v;
-    }
-    if let Some(v) = a.checkpoint_minutes {
-        r.checkpoint_minutes = v;
-    }
-    if let Some(v) = a.threads {
-        r.threads = v;
-    }
+    set(&mut r.out, &a.out);
+    set(&mut r.max_minutes, &a.max_minutes);
+    set(&mut r.checkpoint_minutes, &a.checkpoint_minutes);
+    set(&mut r.threads, &a.threads);
     if a.no_pregenerate {
         r.pregenerate = false;
     }
-    if let Some(v) = a.sim_frames {
-        f.sim_train.count = v;
-    }
+    set(&mut f.sim_train.count, &a.sim_frames);
     if let Some(dir) = &a.kitti {
         f.kitti = Some(KittiData {
             dir: dir.clone(),

@@ -80,6 +80,16 @@ struct Setup {
     occlusion: bool,
 }
 
+/// Detections with position noise `noise_pos` (m), a miss rate, false alarms a frame, and occlusions or not.
+const fn setup(noise_pos: f64, miss: f64, false_per_frame: f64, occlusion: bool) -> Setup {
+    Setup {
+        noise_pos,
+        miss,
+        false_per_frame,
+        occlusion,
+    }
+}
+
 fn run(cars: &[Car], frames: usize, s: &Setup, cfg: TrackerConfig, seed: u64) -> (mot::Mot, usize) {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let g = Normal::new(0.0, 1.0).unwrap();
@@ -156,12 +166,7 @@ fn det(b: Box3) -> Detection {
 #[test]
 fn easy_sequence_has_no_id_switches() {
     let cars = traffic(1, 4, 3);
-    let easy = Setup {
-        noise_pos: 0.1,
-        miss: 0.0,
-        false_per_frame: 0.0,
-        occlusion: false,
-    };
+    let easy = setup(0.1, 0.0, 0.0, false);
     for association in [Association::CentreDistance, Association::BevIou] {
         let cfg = TrackerConfig {
             association,
@@ -179,12 +184,7 @@ fn easy_sequence_has_no_id_switches() {
 #[test]
 fn hard_sequence_with_occlusions_is_reported() {
     let cars = traffic(2, 4, 5);
-    let hard = Setup {
-        noise_pos: 0.25,
-        miss: 0.1,
-        false_per_frame: 0.5,
-        occlusion: true,
-    };
+    let hard = setup(0.25, 0.1, 0.5, true);
     for association in [Association::CentreDistance, Association::BevIou] {
         for (max_age, output_coasting) in [(2, false), (5, false), (5, true)] {
             let cfg = TrackerConfig {

@@ -168,26 +168,27 @@ impl Projector {
                 format!("need -90 <= min < max <= 90, got [{emin}, {emax}]"),
             ));
         }
-        let want_cols = (amax - amin) / c.delta_theta_deg;
-        if c.cols == 0 || (c.cols as f64 - want_cols).abs() > 0.5 {
-            return Err(invalid(
-                "cols",
-                format!(
-                    "{} columns do not span the FOV: (max - min) / delta_theta = {want_cols:.2}",
-                    c.cols
-                ),
-            ));
-        }
-        let want_rows = (emax - emin) / c.delta_phi_deg;
-        if c.rows == 0 || (c.rows as f64 - want_rows).abs() > 0.5 {
-            return Err(invalid(
-                "rows",
-                format!(
-                    "{} rows do not span the elevation range: (max - min) / delta_phi = {want_rows:.2}",
-                    c.rows
-                ),
-            ));
-        }
+        let span = |field, n: usize, want: f64, what: &str| {
+            if n == 0 || (n as f64 - want).abs() > 0.5 {
+                return Err(invalid(
+                    field,
+                    format!("{n} {field} do not span the {what} = {want:.2}"),
+                ));
+            }
+            Ok(())
+        };
+        span(
+            "cols",
+            c.cols,
+            (amax - amin) / c.delta_theta_deg,
+            "FOV: (max - min) / delta_theta",
+        )?;
+        span(
+            "rows",
+            c.rows,
+            (emax - emin) / c.delta_phi_deg,
+            "elevation range: (max - min) / delta_phi",
+        )?;
         if c.rows.saturating_mul(c.cols) > 1 << 24 {
             return Err(invalid("rows", "rows x cols exceeds 16M cells"));
         }

@@ -228,21 +228,14 @@ impl Calib {
 
 fn row_major(m: &Matrix3x4<f64>) -> [f64; 12] {
     let mut out = [0.0; 12];
-    for r in 0..3 {
-        for c in 0..4 {
-            out[r * 4 + c] = m[(r, c)];
-        }
-    }
+    // nalgebra stores columns: the transpose's storage is the rows.
+    out.copy_from_slice(m.transpose().as_slice());
     out
 }
 
 fn row_major3(m: &Matrix3<f64>) -> [f64; 9] {
     let mut out = [0.0; 9];
-    for r in 0..3 {
-        for c in 0..3 {
-            out[r * 3 + c] = m[(r, c)];
-        }
-    }
+    out.copy_from_slice(m.transpose().as_slice());
     out
 }
 

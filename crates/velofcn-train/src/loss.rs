@@ -407,27 +407,23 @@ mod tests {
                     .total()
         };
         let h = 1e-2f32;
-        for i in 0..16 {
-            let (mut up, mut dn) = (logits.clone(), logits.clone());
-            up[i] += h;
-            dn[i] -= h;
-            let fd = (loss(&up, &boxes) - loss(&dn, &boxes)) / (up[i] as f64 - dn[i] as f64);
-            assert!(
-                (fd - gl[i] as f64).abs() < 1e-3 * (1.0 + fd.abs()),
-                "logit {i}: fd {fd} vs {}",
-                gl[i]
-            );
-        }
-        for i in 0..192 {
-            let (mut up, mut dn) = (boxes.clone(), boxes.clone());
-            up[i] += h;
-            dn[i] -= h;
-            let fd = (loss(&logits, &up) - loss(&logits, &dn)) / (up[i] as f64 - dn[i] as f64);
-            assert!(
-                (fd - gb[i] as f64).abs() < 1e-3 * (1.0 + fd.abs()),
-                "box {i}: fd {fd} vs {}",
-                gb[i]
-            );
+        // Central differences over every logit (which = 0) and every box value (which = 1).
+        for (which, grad) in [(0, &gl), (1, &gb)] {
+            for (i, &g) in grad.iter().enumerate() {
+                let (mut up, mut dn) = (
+                    [logits.clone(), boxes.clone()],
+                    [logits.clone(), boxes.clone()],
+                );
+                up[which][i] += h;
+                dn[which][i] -= h;
+                let step = up[which][i] as f64 - dn[which][i] as f64;
+                let fd = (loss(&up[0], &up[1]) - loss(&dn[0], &dn[1])) / step;
+                assert!(
+                    (fd - g as f64).abs() < 1e-3 * (1.0 + fd.abs()),
+                    "{} {i}: fd {fd} vs {g}",
+                    ["logit", "box"][which]
+                );
+            }
         }
     }
 }

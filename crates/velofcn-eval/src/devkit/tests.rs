@@ -125,25 +125,14 @@ fn detection_height_is_truncated_to_whole_pixels() {
     assert_eq!(ap(&f, Metric::Image, Difficulty::Moderate), (4.545455, 0.0));
     // Ground truth is not truncated and needs more than the minimum: 40.01 px is Easy, exactly 40 px is not
     // (the devkit's `height <= MIN_HEIGHT`).
-    let mut tall = g;
-    tall.bbox[3] = 40.01;
-    let c = eval_class(
-        &[(vec![tall], vec![])],
-        Metric::Image,
-        Difficulty::Easy,
-        0.7,
-        true,
-    );
-    assert_eq!(c.n_gt, 1);
-    tall.bbox[3] = 40.0;
-    let c = eval_class(
-        &[(vec![tall], vec![])],
-        Metric::Image,
-        Difficulty::Easy,
-        0.7,
-        true,
-    );
-    assert_eq!(c.n_gt, 0);
+    let easy_gt = |bottom: f64| {
+        let mut tall = g;
+        tall.bbox[3] = bottom;
+        let frames = [(vec![tall], vec![])];
+        eval_class(&frames, Metric::Image, Difficulty::Easy, 0.7, true).n_gt
+    };
+    assert_eq!(easy_gt(40.01), 1);
+    assert_eq!(easy_gt(40.0), 0);
 }
 
 #[test]

@@ -71,6 +71,15 @@ impl Histogram {
         self.counts.iter().map(|&c| c as f64 / n).collect()
     }
 
+    /// `[centre, fraction]` per bin, for a plot.
+    pub fn points(&self) -> Vec<[f64; 2]> {
+        self.centres()
+            .into_iter()
+            .zip(self.fractions())
+            .map(|(x, y)| [x, y])
+            .collect()
+    }
+
     /// The mean, with each value at its bin's centre; `None` when empty.
     pub fn mean(&self) -> Option<f64> {
         let n = self.total();

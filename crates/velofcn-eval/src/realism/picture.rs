@@ -132,14 +132,7 @@ fn panels(r: &RealismReport) -> Vec<Panel> {
         Style::Dots,
         pts,
     );
-    let range = both(&|t| {
-        let h = &t.map.range_m;
-        h.centres()
-            .into_iter()
-            .zip(h.fractions())
-            .map(|(x, y)| [x, y])
-            .collect()
-    });
+    let range = both(&|t| t.map.range_m.points());
     let range_y = upto(ys(&range.0, &range.1).into_iter(), 0.01);
     let range_x = (0.0, super::map::RANGE_MAX_M);
     add(
@@ -207,14 +200,7 @@ fn panels(r: &RealismReport) -> Vec<Panel> {
         real: ground.0,
         sim: ground.1,
     });
-    let inten = both(&|t| {
-        let h = &t.map.intensity;
-        h.centres()
-            .into_iter()
-            .zip(h.fractions())
-            .map(|(x, y)| [x, y])
-            .collect()
-    });
+    let inten = both(&|t| t.map.intensity.points());
     let int_y = upto(ys(&inten.0, &inten.1).into_iter(), 0.02);
     out.push(Panel {
         title: title(r, "intensity", "intensity"),
