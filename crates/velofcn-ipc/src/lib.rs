@@ -59,7 +59,7 @@ pub use subscriber::{
     MapSample, MapSubscriber, ObjectSample, ObjectSubscriber, ReceiveStats, Received, Subscriber,
     Wakeable,
 };
-pub use waiter::Waiter;
+pub use waiter::{MAX_SOURCES, Waiter};
 
 use iceoryx2::service::builder::event::EventOpenOrCreateError;
 use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError;

@@ -6,6 +6,9 @@ use iceoryx2::prelude::*;
 
 use crate::{IpcError, WaitSetError, Wakeable};
 
+/// The most subscribers one [`Waiter::wait_into`] call waits on (a stage has one or two inputs).
+pub const MAX_SOURCES: usize = 4;
+
 /// A WaitSet with signal handling disabled (the process's `ctrlc` handler owns Ctrl-C; a
 /// bounded timeout lets the caller look at its stop flag).
 pub struct Waiter {
@@ -43,6 +46,9 @@ impl Waiter {
 
     /// Like [`Waiter::wait`], writing into `woke` (`woke.len() == sources.len()`), so a loop
     /// allocates nothing.
+    ///
+    /// # Panics
+    /// With more than [`MAX_SOURCES`] sources (a caller's mistake, never an input's).
     pub fn wait_into(
         &self,
         sources: &[&dyn Wakeable],
@@ -50,9 +56,14 @@ impl Waiter {
         woke: &mut [bool],
     ) -> Result<(), IpcError> {
         woke.fill(false);
-        let mut guards = Vec::with_capacity(sources.len());
-        for s in sources {
-            guards.push(
+        assert!(
+            sources.len() <= MAX_SOURCES,
+            "a Waiter waits on at most {MAX_SOURCES} sources"
+        );
+        // A fixed array, not a Vec: a stage waits once a frame and must not allocate.
+        let mut guards: [Option<_>; MAX_SOURCES] = std::array::from_fn(|_| None);
+        for (g, s) in guards.iter_mut().zip(sources) {
+            *g = Some(
                 self.waitset
                     .attach_notification(s.listener())
                     .map_err(|e| IpcError::WaitSet(WaitSetError::Attach(e)))?,
@@ -61,9 +72,9 @@ impl Waiter {
         self.waitset
             .wait_and_process_once_with_timeout(
                 |id| {
-                    for (i, g) in guards.iter().enumerate() {
-                        if id.has_event_from(g) {
-                            woke[i] = true;
+                    for (w, g) in woke.iter_mut().zip(&guards) {
+                        if g.as_ref().is_some_and(|g| id.has_event_from(g)) {
+                            *w = true;
                         }
                     }
                     CallbackProgression::Continue
