@@ -2,6 +2,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::shape::{Shape, vertical_hit};
+
 /// Per-laser elevations of a real HDL-64E S2 unit, degrees, ascending (from the sensor facts sheet).
 pub const HDL64E_ELEVATIONS_DEG: [f64; 64] = [
     -24.71, -24.28, -23.76, -23.25, -22.74, -22.23, -21.71, -21.20, -20.69, -20.18, -19.67, -19.16,
@@ -69,21 +71,33 @@ impl EgoBody {
         max: [2.04, 0.9, -0.75],
     };
 
-    /// Whether the ray from the origin along `dir` meets the box (slab test; the origin is outside the box).
+    /// The body as the caster's own shape: an unrotated prism.
+    pub fn shape(&self) -> Shape {
+        let (lo, hi) = (self.min, self.max);
+        Shape::prism(
+            (lo[0] + hi[0]) / 2.0,
+            (lo[1] + hi[1]) / 2.0,
+            hi[0] - lo[0],
+            hi[1] - lo[1],
+            0.0,
+            lo[2],
+            hi[2],
+        )
+    }
+
+    /// Whether the ray from the origin along `dir` meets the body, by the caster's own column and laser tests
+    /// ([`Shape::span`], [`vertical_hit`]). No laser fires straight up or down, so a vertical ray never does.
     pub fn blocks(&self, dir: [f64; 3]) -> bool {
-        let (mut near, mut far) = (0.0f64, f64::INFINITY);
-        for ((&d, &lo), &hi) in dir.iter().zip(&self.min).zip(&self.max) {
-            if d.abs() < 1e-12 {
-                if 0.0 < lo || 0.0 > hi {
-                    return false;
-                }
-                continue;
-            }
-            let (a, b) = (lo / d, hi / d);
-            near = near.max(a.min(b));
-            far = far.min(a.max(b));
+        let h = dir[0].hypot(dir[1]);
+        if h < 1e-12 {
+            return false;
         }
-        near <= far
+        let n = h.hypot(dir[2]);
+        let shape = self.shape();
+        shape
+            .span(dir[0] / h, dir[1] / h)
+            .and_then(|s| vertical_hit(&s, shape.z_range(), dir[2] / h, dir[2] / n, h / n))
+            .is_some()
     }
 }
 
