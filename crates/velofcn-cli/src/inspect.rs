@@ -8,7 +8,7 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use velofcn_eval::plot::map_png;
 use velofcn_geom::{Plane, PointMapRef, ProjectionStats, Projector, ProjectorConfig};
-use velofcn_kitti::{Dataset, KittiError, ObjectType, read_labels, read_velodyne};
+use velofcn_kitti::{Dataset, KittiError, ObjectType, read_labels, read_velodyne, velodyne_scans};
 
 /// Arguments of `velofcn inspect`.
 #[derive(Args, Debug)]
@@ -113,23 +113,17 @@ fn items(path: &Path) -> Result<Vec<Item>> {
         path.to_path_buf()
     };
     let labels = label_dir_for(&dir);
-    let mut out = Vec::new();
-    for e in std::fs::read_dir(&dir).with_context(|| format!("listing {}", dir.display()))? {
-        let p = e
-            .with_context(|| format!("listing {}", dir.display()))?
-            .path();
-        if p.extension().is_some_and(|x| x == "bin") {
-            out.push(Item {
-                id: stem(&p),
-                labels: labels.as_ref().map(|d| d.join(format!("{}.txt", stem(&p)))),
-                bin: p,
-            });
-        }
-    }
+    let out: Vec<Item> = velodyne_scans(&dir)?
+        .into_iter()
+        .map(|p| Item {
+            id: stem(&p),
+            labels: labels.as_ref().map(|d| d.join(format!("{}.txt", stem(&p)))),
+            bin: p,
+        })
+        .collect();
     if out.is_empty() {
         bail!("{}: no velodyne .bin scans here", dir.display());
     }
-    out.sort_by(|a, b| a.id.cmp(&b.id));
     Ok(out)
 }
 

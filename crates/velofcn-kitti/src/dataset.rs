@@ -51,18 +51,10 @@ impl Dataset {
                 });
             }
         }
-        let vel = root.join("velodyne");
-        let mut ids = Vec::new();
-        for entry in std::fs::read_dir(&vel).map_err(|e| KittiError::io(&vel, e))? {
-            let entry = entry.map_err(|e| KittiError::io(&vel, e))?;
-            let p = entry.path();
-            if p.extension().is_some_and(|e| e == "bin")
-                && let Some(stem) = p.file_stem().and_then(|s| s.to_str())
-            {
-                ids.push(stem.to_string());
-            }
-        }
-        ids.sort();
+        let ids: Vec<String> = crate::velodyne_scans(&root.join("velodyne"))?
+            .iter()
+            .filter_map(|p| Some(p.file_stem()?.to_str()?.to_string()))
+            .collect();
         let has_labels = root.join("label_2").is_dir();
         Ok(Self {
             root,

@@ -43,7 +43,9 @@ pub use label::{
     LABEL_FIELDS, Label, ObjectType, UnknownObjectType, parse_label_line, parse_labels,
     read_labels, write_labels,
 };
-pub use velodyne::{POINT_BYTES, parse_velodyne, read_velodyne, velodyne_bytes, write_velodyne};
+pub use velodyne::{
+    POINT_BYTES, parse_velodyne, read_velodyne, velodyne_bytes, velodyne_scans, write_velodyne,
+};
 
 /// The usual size of KITTI's left colour image, `(width, height)` pixels (frames vary by a few pixels).
 pub const KITTI_IMAGE_SIZE: (u32, u32) = (1242, 375);

@@ -1,7 +1,22 @@
 //! Velodyne scans: little-endian float32 records `(x, y, z, reflectance)`, 16 bytes a point.
 
 use crate::error::{KittiError, Result, write_file};
-use std::path::Path;
+use std::path::{Path, PathBuf};
+
+/// The `.bin` scans of a folder, sorted by name: of `dir/velodyne` when `dir` is a KITTI tree, else of `dir`.
+pub fn velodyne_scans(dir: &Path) -> Result<Vec<PathBuf>> {
+    let vel = dir.join("velodyne");
+    let dir = if vel.is_dir() { vel.as_path() } else { dir };
+    let mut out = Vec::new();
+    for entry in std::fs::read_dir(dir).map_err(|e| KittiError::io(dir, e))? {
+        let p = entry.map_err(|e| KittiError::io(dir, e))?.path();
+        if p.extension().is_some_and(|e| e == "bin") {
+            out.push(p);
+        }
+    }
+    out.sort();
+    Ok(out)
+}
 
 /// Bytes per point record.
 pub const POINT_BYTES: usize = 16;

@@ -7,7 +7,7 @@
 //! columns) are emptied too; every kept point moves along its ray by a normal range noise plus a per-row (per-laser)
 //! bias.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use rand::Rng;
 use rand_distr::StandardNormal;
@@ -77,25 +77,6 @@ pub struct RayDrop {
     masks: Vec<Vec<bool>>,
 }
 
-/// The `.bin` scans of `dir` (or of `dir/velodyne`), sorted.
-fn scans_in(dir: &Path) -> Result<Vec<PathBuf>> {
-    let vel = dir.join("velodyne");
-    let dir = if vel.is_dir() { vel } else { dir.to_path_buf() };
-    let io = |e| TrainError::Io {
-        path: dir.clone(),
-        source: e,
-    };
-    let mut out = Vec::new();
-    for e in std::fs::read_dir(&dir).map_err(io)? {
-        let p = e.map_err(io)?.path();
-        if p.extension().is_some_and(|x| x == "bin") {
-            out.push(p);
-        }
-    }
-    out.sort();
-    Ok(out)
-}
-
 impl RayDrop {
     /// Validates `cfg` and, when enabled with `real_masks`, projects every scan there with `projector`.
     pub fn new(cfg: RayDropConfig, projector: &Projector) -> Result<Self> {
@@ -104,7 +85,7 @@ impl RayDrop {
         let mut masks = Vec::new();
         if let (true, Some(dir)) = (cfg.enabled, &cfg.real_masks) {
             let mut map = vec![0.0f32; PLANES * rows * cols];
-            for p in scans_in(dir)? {
+            for p in velofcn_kitti::velodyne_scans(dir)? {
                 projector.project_into(&velofcn_kitti::read_velodyne(&p)?, &mut map)?;
                 let m = &map[Plane::Mask.index() * rows * cols..][..rows * cols];
                 masks.push(m.iter().map(|&v| v == 0.0).collect());

@@ -1,6 +1,7 @@
 use super::*;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+use std::path::Path;
 use velofcn_geom::ProjectorConfig;
 
 fn sim_map(projector: &Projector) -> Vec<f32> {
