@@ -3,7 +3,8 @@
 //! Reads `config/train.toml` (or `--config`), lets flags override it, then steps the trainer with a progress bar
 //! (loss parts, frames/s), validates every `val_every` steps, checkpoints every `checkpoint_minutes` and at the
 //! end, and stops early at `--max-minutes` or on Ctrl-C / SIGTERM (after the step in progress, with a final
-//! checkpoint). `--resume` continues the checkpoint at `--out` exactly.
+//! checkpoint). `--resume` continues the checkpoint at `--out` exactly; otherwise an existing checkpoint at
+//! `--out` is not overwritten without `--force`.
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -26,9 +27,13 @@ pub struct Args {
     /// Training config (TOML, see config/train.toml).
     #[arg(long, default_value = "config/train.toml")]
     config: PathBuf,
-    /// Checkpoint stem (writes STEM.safetensors, STEM.json, STEM.optim.safetensors).
+    /// Checkpoint stem (writes STEM.safetensors, STEM.json, STEM.optim.safetensors; default: the config's
+    /// `[run] out`). Refuses to start when one of them exists, unless --force or --resume is given.
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Overwrite the checkpoint files at --out (or the config's `[run] out`) when they exist.
+    #[arg(long)]
+    force: bool,
     /// Optimizer steps (the LR schedule's length).
     #[arg(long)]
     steps: Option<u64>,
@@ -171,14 +176,16 @@ fn say(pb: &ProgressBar, quiet: bool, line: String) {
 
 fn val_line(step: u64, v: &ValReport) -> String {
     format!(
-        "val step {step}: {} frames, loss {:.1} (obj {:.1}, box {:.1}), vehicle cells precision {:.3} recall {:.3}, box error {:.2} m, BEV AP_R40@0.7 {:.1}",
+        "val step {step}: {} frames, loss {:.1} (obj {:.1}, box {:.1}, heading {:.1}), vehicle cells precision {:.3} recall {:.3}, box error {:.2} m, heading right {:.3}, BEV AP_R40@0.7 {:.1}",
         v.frames,
         v.loss.total(),
         v.loss.obj,
         v.loss.boxes,
+        v.loss.heading,
         v.precision(),
         v.recall(),
         v.box_error_m,
+        v.heading_accuracy,
         v.bev_ap40
     )
 }
@@ -189,6 +196,9 @@ pub fn run(a: Args) -> Result<()> {
         TrainFile::read(&a.config).with_context(|| format!("reading {}", a.config.display()))?;
     apply_flags(&mut file, &a);
     let stem = file.run.out.clone();
+    if !a.resume && !a.force {
+        refuse_to_overwrite(&stem)?;
+    }
     let threads = match file.run.threads {
         0 => std::thread::available_parallelism()
             .map(|n| n.get())
@@ -385,6 +395,25 @@ pub fn run(a: Args) -> Result<()> {
     }
     if trainer.step_count() == 0 {
         bail!("no step was taken");
+    }
+    Ok(())
+}
+
+/// Fails, naming the files, when a checkpoint already exists at `stem` (a new run would overwrite it).
+fn refuse_to_overwrite(stem: &std::path::Path) -> Result<()> {
+    let (model, json, optim) = checkpoint::paths(stem);
+    let existing: Vec<String> = [model, json, optim]
+        .iter()
+        .filter(|p| p.exists())
+        .map(|p| p.display().to_string())
+        .collect();
+    if !existing.is_empty() {
+        bail!(
+            "{} already exist{}: pass --force to overwrite, --resume to continue that checkpoint, or --out for \
+             another stem",
+            existing.join(", "),
+            if existing.len() == 1 { "s" } else { "" }
+        );
     }
     Ok(())
 }

@@ -55,3 +55,63 @@ fn simulate_then_inspect_reads_the_tree_back() {
     assert!(text.contains("total: 2 frames"), "{text}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Runs `velofcn args`, asserting failure; returns its stderr.
+fn run_err(args: &[&str]) -> String {
+    let out = velofcn().args(args).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(!out.status.success(), "succeeded: {err}");
+    err
+}
+
+/// A fresh temporary folder for one test.
+fn temp_dir(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("velofcn-cli-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// A file of the repository, from this crate.
+fn repo(rel: &str) -> String {
+    format!("{}/../../{rel}", env!("CARGO_MANIFEST_DIR"))
+}
+
+#[test]
+fn train_refuses_to_overwrite_a_checkpoint_without_force() {
+    let dir = temp_dir("train-force");
+    let stem = dir.join("m");
+    std::fs::write(dir.join("m.json"), "{}").unwrap();
+    let err = run_err(&[
+        "train",
+        "--config",
+        &repo("config/train.toml"),
+        "--out",
+        stem.to_str().unwrap(),
+        "--steps",
+        "1",
+        "--quiet",
+    ]);
+    assert!(err.contains("m.json") && err.contains("--force"), "{err}");
+    // nothing was written or touched
+    assert_eq!(std::fs::read_to_string(dir.join("m.json")).unwrap(), "{}");
+    assert!(!dir.join("m.safetensors").exists());
+    // --force gets past the check (and then fails on the missing KITTI tree, before any step)
+    let missing = dir.join("no-kitti");
+    let err = run_err(&[
+        "train",
+        "--config",
+        &repo("config/train.toml"),
+        "--out",
+        stem.to_str().unwrap(),
+        "--force",
+        "--kitti",
+        missing.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(
+        !err.contains("--force") && err.contains("no-kitti"),
+        "{err}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
