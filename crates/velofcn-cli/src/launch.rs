@@ -12,6 +12,11 @@ use velofcn_trace::process::{SIGINT, signal};
 
 /// Start the pipeline's three processes and supervise them.
 #[derive(Debug, Clone, clap::Args)]
+#[command(
+    after_help = "The model (`[model] path`, or --model) must be a trained model: a missing or corrupt file is \
+an error. To run on untrained weights (detections are not meaningful), set `untrained = true` in the config's \
+[model] table."
+)]
 pub struct Args {
     /// Pipeline config (the working folder's, else the installation's).
     #[arg(default_value = "config/pipeline.toml")]
@@ -43,6 +48,22 @@ pub struct Launcher {
     config: PipelineConfig,
 }
 
+/// Loads the model once, so that a corrupt file stops the launch here, named, instead of failing
+/// infer at each restart. Skipped under `[model] untrained = true`.
+fn check_model(c: &PipelineConfig) -> Result<()> {
+    let m = &c.model;
+    if m.untrained {
+        tracing::warn!(path = %m.path.display(), "[model] untrained = true: infer may run untrained weights (detections are not meaningful)");
+        return Ok(());
+    }
+    // velofcn_fcn's message names the file only for read errors, and repeats its cause: one line here.
+    match velofcn_fcn::Fcn::load(&m.path) {
+        Ok(_) => Ok(()),
+        Err(e @ velofcn_fcn::Error::Io { .. }) => bail!("model: {e}"),
+        Err(e) => bail!("model {}: {e}", m.path.display()),
+    }
+}
+
 impl Launcher {
     /// Spawns the three processes with `config` and overrides.
     pub fn start(a: &Args) -> Result<Self> {
@@ -53,6 +74,8 @@ impl Launcher {
             .model
             .get_or_insert_with(|| config.model.path.clone());
         overrides.apply(&mut config).map_err(anyhow::Error::msg)?;
+        config.check(&found.path)?;
+        check_model(&config)?;
         tracing::info!(config = %found.path.display(), from = found.from, model = %config.model.path.display(), "pipeline config");
         let config_path = std::path::absolute(&found.path).unwrap_or(found.path);
         let mut args = vec!["--config".to_string(), config_path.display().to_string()];

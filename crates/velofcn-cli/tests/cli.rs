@@ -115,3 +115,40 @@ fn train_refuses_to_overwrite_a_checkpoint_without_force() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `config/pipeline.toml` with `[model] path` replaced, written into `dir`; returns its path.
+fn pipeline_config_with_model(dir: &std::path::Path, model: &str, extra: &str) -> String {
+    let text = std::fs::read_to_string(repo("config/pipeline.toml")).unwrap();
+    let text = text.replace(
+        "path = \"models/velofcn-sim.safetensors\"",
+        &format!("path = {model:?}\n{extra}"),
+    );
+    let path = dir.join("pipeline.toml");
+    std::fs::write(&path, text).unwrap();
+    path.to_str().unwrap().to_string()
+}
+
+#[test]
+fn launch_fails_on_a_missing_or_corrupt_model() {
+    let dir = temp_dir("launch-model");
+    let typo = dir.join("velofcn-sim.safetensor");
+    let config = pipeline_config_with_model(&dir, typo.to_str().unwrap(), "");
+    let prefix = format!("velofcn_cli_test_{}/", std::process::id());
+    let err = run_err(&["launch", &config, "--prefix", &prefix]);
+    assert!(
+        err.contains(&format!("[model] path = {typo:?}: no such file"))
+            && err.contains("untrained = true"),
+        "{err}"
+    );
+    let corrupt = dir.join("corrupt.safetensors");
+    std::fs::write(&corrupt, b"not a model").unwrap();
+    let config = pipeline_config_with_model(&dir, corrupt.to_str().unwrap(), "");
+    let err = run_err(&["launch", &config, "--prefix", &prefix]);
+    assert!(
+        err.contains(&format!("model {}: ", corrupt.display())),
+        "{err}"
+    );
+    let help = run_ok(&["launch", "--help"]);
+    assert!(String::from_utf8_lossy(&help.stdout).contains("untrained = true"));
+    let _ = std::fs::remove_dir_all(&dir);
+}

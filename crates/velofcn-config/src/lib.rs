@@ -23,10 +23,14 @@ pub use velofcn_source::{PcapPace, SourceConfig, SourceKind};
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ModelConfig {
-    /// Weights (safetensors). When the file does not exist, infer uses freshly initialised
-    /// weights from `seed` and logs a warning saying so.
+    /// Weights (safetensors). A missing file is an error ([`PipelineConfig::check`]) unless
+    /// `untrained` is set.
     pub path: PathBuf,
-    /// Seed of the fallback weights.
+    /// The explicit opt-in to untrained weights: with `true`, a missing `path` is no error and
+    /// infer initialises the network from `seed` instead (with a warning; its detections are not
+    /// meaningful). Default `false`.
+    pub untrained: bool,
+    /// Seed of the untrained weights.
     pub seed: u64,
 }
 
@@ -34,6 +38,7 @@ impl Default for ModelConfig {
     fn default() -> Self {
         Self {
             path: PathBuf::from("models/velofcn-sim.safetensors"),
+            untrained: false,
             seed: 1,
         }
     }
@@ -186,6 +191,17 @@ pub enum ConfigError {
         /// toml's message.
         message: String,
     },
+    /// `[model] path` (or `--model`) names no file and `[model] untrained` is not set.
+    #[error(
+        "{config}: [model] path = {model:?}: no such file (set `--model FILE`, or `[model] untrained = true` \
+         to run on untrained weights)"
+    )]
+    ModelNotFound {
+        /// The config file.
+        config: PathBuf,
+        /// The model path, after overrides.
+        model: PathBuf,
+    },
 }
 
 impl PipelineConfig {
@@ -211,6 +227,18 @@ impl PipelineConfig {
             c.model.path = model.path;
         }
         Ok((c, found))
+    }
+
+    /// Checks the loaded config (after overrides) against the world: the model file must exist
+    /// unless `[model] untrained = true`. `file` is the config file, for the message.
+    pub fn check(&self, file: &Path) -> Result<(), ConfigError> {
+        if !self.model.untrained && !self.model.path.is_file() {
+            return Err(ConfigError::ModelNotFound {
+                config: file.into(),
+                model: self.model.path.clone(),
+            });
+        }
+        Ok(())
     }
 
     /// Parses TOML text.
@@ -249,6 +277,30 @@ mod tests {
         assert_eq!(c.source.kind, SourceKind::Pcap);
         assert_eq!(c.source.pace, velofcn_source::PcapPace::Max);
         assert!(PipelineConfig::parse("[source]\npace = \"fast\"\n").is_err());
+    }
+
+    #[test]
+    fn a_missing_model_is_an_error_unless_untrained_is_set() {
+        let file = Path::new("config/pipeline.toml");
+        let mut c = PipelineConfig::parse("[model]\npath = \"models/typo.safetensors\"\n").unwrap();
+        let e = c.check(file).unwrap_err().to_string();
+        assert!(
+            e.starts_with(
+                "config/pipeline.toml: [model] path = \"models/typo.safetensors\": no such file"
+            ) && e.contains("untrained = true"),
+            "{e}"
+        );
+        c.model.untrained = true;
+        c.check(file).unwrap();
+        let c = PipelineConfig::parse("[model]\npath = \"x\"\nuntrained = true\n").unwrap();
+        assert!(c.model.untrained);
+        // the shipped config names the shipped model
+        let shipped = concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/pipeline.toml");
+        let mut c = PipelineConfig::load(Path::new(shipped)).unwrap();
+        c.model.path = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../..")
+            .join(&c.model.path);
+        c.check(Path::new(shipped)).unwrap();
     }
 
     #[test]

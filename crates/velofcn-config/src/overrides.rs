@@ -26,7 +26,8 @@ pub struct Overrides {
     /// Replace `source.calib`: the Velodyne calibration (ros-drivers YAML or db.xml).
     #[arg(long, value_name = "FILE")]
     pub calib: Option<PathBuf>,
-    /// Replace `model.path`: the network's weights (safetensors).
+    /// Replace `model.path`: the network's weights (safetensors). A missing or corrupt file is an
+    /// error; `[model] untrained = true` in the config opts in to untrained weights instead.
     #[arg(long, value_name = "FILE")]
     pub model: Option<PathBuf>,
     /// Replace `tracing.chrome_dir`: write one Chrome/Perfetto trace per process there.

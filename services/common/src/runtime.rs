@@ -42,10 +42,11 @@ impl ServiceArgs {
         Self::from_arg_matches(&m).unwrap_or_else(|e| e.exit())
     }
 
-    /// Loads the config and applies the overrides.
+    /// Loads the config, applies the overrides and checks the result ([`PipelineConfig::check`]).
     pub fn load(&self) -> Result<PipelineConfig> {
         let (mut c, found) = PipelineConfig::find_and_load(&self.config)?;
         self.overrides.apply(&mut c).map_err(anyhow::Error::msg)?;
+        c.check(&found.path)?;
         tracing::debug!(config = %found.path.display(), from = found.from, "config loaded");
         Ok(c)
     }
