@@ -12,6 +12,9 @@ use velofcn_velodyne::{
 };
 
 /// Decode Velodyne packets into one KITTI `.bin` per scan (float32 x y z reflectance; x forward, y left, z up, m).
+///
+/// Fails when the packets' model (from their factory bytes) has another laser count than the calibration, and
+/// when no scan is written.
 #[derive(clap::Args, Debug)]
 #[command(
     after_help = "Examples:\n  velofcn decode --source pcap:drive.pcap --calib VLP16db.yaml --out scans/\n  \
@@ -151,7 +154,14 @@ fn pump<S: ScanSource>(
 ) -> anyhow::Result<()> {
     let mut written = 0u64;
     let mut buf = Vec::new();
-    while let Some(scan) = source.next_scan()? {
+    let what = || {
+        format!(
+            "decoding {} with the calibration {}",
+            args.source,
+            args.calib.display()
+        )
+    };
+    while let Some(scan) = source.next_scan().with_context(what)? {
         if !args.full_only || scan.full {
             let path = args.out.join(format!("{written:06}.bin"));
             write_bin(&scan, &path, &mut buf)?;
@@ -189,6 +199,14 @@ fn pump<S: ScanSource>(
     if s.data_packets == 0 && s.unsupported_model > 0 {
         bail!(
             "no packet decoded: the capture holds an unsupported model (VLS-128 or unknown product id)"
+        );
+    }
+    if written == 0 {
+        bail!(
+            "{}: no scan written ({} data packets decoded of {} frames)",
+            what(),
+            s.data_packets,
+            s.frames
         );
     }
     Ok(())

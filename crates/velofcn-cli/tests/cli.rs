@@ -152,3 +152,83 @@ fn launch_fails_on_a_missing_or_corrupt_model() {
     assert!(String::from_utf8_lossy(&help.stdout).contains("untrained = true"));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+fn fixture(rel: &str) -> String {
+    repo(&format!("crates/velofcn-velodyne/fixtures/{rel}"))
+}
+
+#[test]
+fn decode_fails_on_a_calibration_of_another_model_and_on_no_scan() {
+    let dir = temp_dir("decode");
+    let out = dir.join("out");
+    let source = format!(
+        "pcap:{}",
+        fixture("pcap/mrpt_sample_velodyne_vlp16_gps.pcap")
+    );
+    let calib = fixture("calibration/rosdrivers_64e_s3-xiesc.yaml");
+    let err = run_err(&[
+        "decode",
+        "--source",
+        &source,
+        "--calib",
+        &calib,
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(
+        err.contains("rosdrivers_64e_s3-xiesc.yaml")
+            && err.contains(
+                "the packets are from a VLP-16 (16 lasers) but the calibration has 64 lasers"
+            ),
+        "{err}"
+    );
+    let source = format!("pcap:{}", fixture("pcap/mrpt_sample_velodyne_hdl32.pcap"));
+    let calib = fixture("calibration/rosdrivers_VLP16db.yaml");
+    let err = run_err(&[
+        "decode",
+        "--source",
+        &source,
+        "--calib",
+        &calib,
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(
+        err.contains("HDL-32E (32 lasers) but the calibration has 16"),
+        "{err}"
+    );
+    // a capture without data packets (a pcap header alone): no scan is an error
+    let empty = dir.join("empty.pcap");
+    let mut header = Vec::new();
+    for w in [0xA1B2_C3D4u32, 0x0004_0002, 0, 0, 65535, 1] {
+        header.extend_from_slice(&w.to_le_bytes());
+    }
+    std::fs::write(&empty, header).unwrap();
+    let source = format!("pcap:{}", empty.display());
+    let err = run_err(&[
+        "decode",
+        "--source",
+        &source,
+        "--calib",
+        &calib,
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(err.contains("no scan written"), "{err}");
+    // the right calibration still decodes
+    let source = format!(
+        "pcap:{}",
+        fixture("pcap/mrpt_sample_velodyne_vlp16_gps.pcap")
+    );
+    run_ok(&[
+        "decode",
+        "--source",
+        &source,
+        "--calib",
+        &calib,
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(out.join("000000.bin").exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -3,7 +3,8 @@
 use std::path::PathBuf;
 
 /// Errors from opening files and sockets, and from calibration files. Bad packets are not errors: they are
-/// skipped and counted in [`crate::Stats`].
+/// skipped and counted in [`crate::Stats`]; but a stream whose packets are of another model than the calibration
+/// is ([`Error::CalibrationMismatch`]).
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
     /// A file could not be read.
@@ -51,6 +52,19 @@ pub enum Error {
         path: PathBuf,
         /// the reader's message
         message: String,
+    },
+    /// [`crate::source::MISMATCH_LIMIT`] data packets in a row were of a model whose laser count is not the
+    /// calibration's: the calibration is for another sensor.
+    #[error(
+        "the packets are from a {model} ({} lasers) but the calibration has {calibration_lasers} lasers: give the \
+         {model}'s calibration",
+        model.lasers()
+    )]
+    CalibrationMismatch {
+        /// The packets' model (from their factory bytes).
+        model: crate::packet::Model,
+        /// Lasers in the calibration.
+        calibration_lasers: usize,
     },
     /// A UDP socket could not be bound or read.
     #[error("udp {addr}: {source}")]

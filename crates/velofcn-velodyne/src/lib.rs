@@ -38,5 +38,6 @@ pub use error::{Error, Result};
 pub use packet::{Model, PacketError, PacketInfo, ReturnMode};
 pub use scan::{Point, Scan, ScanAssembler, returns};
 pub use source::{
-    DATA_PORT, Pace, PcapSource, ScanBuilder, ScanSource, Stats, UdpSource, sensor_time_ns,
+    DATA_PORT, MISMATCH_LIMIT, Pace, PcapSource, ScanBuilder, ScanSource, Stats, UdpSource,
+    sensor_time_ns,
 };

@@ -126,7 +126,7 @@ pub enum PacketError {
         /// the product id byte (1205)
         product_id: u8,
     },
-    /// The packet's model has more lasers than the calibration.
+    /// The packet's model has another laser count than the calibration.
     CalibrationMismatch {
         /// the packet's model
         model: Model,
@@ -151,7 +151,7 @@ impl fmt::Display for PacketError {
             }
             PacketError::CalibrationMismatch { model, calibration_lasers } => write!(
                 f,
-                "{model} packet needs {} lasers, the calibration has {calibration_lasers}",
+                "{model} packet ({} lasers) but a {calibration_lasers}-laser calibration",
                 model.lasers()
             ),
         }
@@ -242,7 +242,9 @@ pub fn inspect(
             }
         },
     };
-    if model.lasers() > calib_lasers {
+    // The calibration is of one model: a packet of a model with another laser count would be decoded with the
+    // wrong lasers' corrections (fewer lasers) or could not be (more).
+    if model.lasers() != calib_lasers {
         return Err(PacketError::CalibrationMismatch {
             model,
             calibration_lasers: calib_lasers,
@@ -351,5 +353,18 @@ mod tests {
                 calibration_lasers: 16
             })
         ));
+        // fewer lasers than the calibration is a mismatch too (a VLP-16 with an HDL-64E calibration)
+        let e = inspect(&packet(0x22, 0x37, None), ReturnMode::Strongest, 64).unwrap_err();
+        assert_eq!(
+            e,
+            PacketError::CalibrationMismatch {
+                model: Model::Vlp16,
+                calibration_lasers: 64
+            }
+        );
+        assert_eq!(
+            e.to_string(),
+            "VLP-16 packet (16 lasers) but a 64-laser calibration"
+        );
     }
 }

@@ -5,7 +5,10 @@ mod common;
 use common::*;
 use proptest::prelude::*;
 use velofcn_velodyne::encode::{Firing, encode_firings};
-use velofcn_velodyne::{DecoderConfig, Model, ScanBuilder, ScanSource, UdpSource, returns};
+use velofcn_velodyne::{
+    DecoderConfig, MISMATCH_LIMIT, Model, Pace, PcapSource, ScanBuilder, ScanSource, UdpSource,
+    returns,
+};
 
 fn some_packets() -> Vec<Vec<u8>> {
     payloads("mrpt_sample_velodyne_vlp16_gps.pcap")
@@ -95,13 +98,54 @@ fn foreign_frames_in_a_pcap_are_counted() {
         DecoderConfig::default(),
     );
     assert_eq!((stats.position_packets, stats.skipped()), (100, 0));
-    // the HDL-32E capture replayed against a VLP-16 calibration: every data packet is a calibration mismatch
-    let (scans, stats) = decode_all(
-        "mrpt_sample_velodyne_hdl32.pcap",
-        "rosdrivers_VLP16db.yaml",
-        DecoderConfig::default(),
+}
+
+/// A capture whose model's laser count is not the calibration's fails, naming both, after `MISMATCH_LIMIT`
+/// packets: more lasers than the calibration (HDL-32E with VLP-16) and fewer (VLP-16 with HDL-64E, which
+/// would otherwise decode with the wrong lasers' geometry).
+#[test]
+fn a_calibration_of_another_model_is_an_error() {
+    for (pcap, calib_name, message) in [
+        (
+            "mrpt_sample_velodyne_hdl32.pcap",
+            "rosdrivers_VLP16db.yaml",
+            "the packets are from a HDL-32E (32 lasers) but the calibration has 16 lasers",
+        ),
+        (
+            "mrpt_sample_velodyne_vlp16_gps.pcap",
+            "rosdrivers_64e_s3-xiesc.yaml",
+            "the packets are from a VLP-16 (16 lasers) but the calibration has 64 lasers",
+        ),
+    ] {
+        let c = calib(calib_name);
+        let mut src = PcapSource::open(data(&format!("pcap/{pcap}")), &c, Pace::Max).unwrap();
+        let e = loop {
+            match src.next_scan() {
+                Ok(Some(_)) => panic!("{pcap} with {calib_name}: a scan"),
+                Ok(None) => panic!("{pcap} with {calib_name}: no error"),
+                Err(e) => break e,
+            }
+        };
+        assert!(e.to_string().starts_with(message), "{e}");
+        let s = src.stats();
+        assert_eq!(
+            (s.data_packets, s.calibration_mismatch),
+            (0, u64::from(MISMATCH_LIMIT))
+        );
+    }
+    // one odd packet among good ones is skipped and counted, not an error
+    let c = calib("rosdrivers_VLP16db.yaml");
+    let mut b = ScanBuilder::new(&c, DecoderConfig::default());
+    let mut packets = some_packets();
+    packets[3][1205] = 0x28; // VLP-32C
+    for p in &packets {
+        b.feed(p, 0);
+        assert!(b.calibration_error().is_none());
+    }
+    assert_eq!(
+        (b.stats().data_packets, b.stats().calibration_mismatch),
+        (7, 1)
     );
-    assert_eq!((scans.len(), stats.calibration_mismatch), (0, 500));
 }
 
 /// HDL-64E: a synthetic range pattern, encoded into real-format packets and decoded, comes back laser by laser.

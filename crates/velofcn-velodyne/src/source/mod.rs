@@ -8,7 +8,7 @@ pub use udp::UdpSource;
 
 use crate::calib::Calibration;
 use crate::decode::{Decoder, DecoderConfig};
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::packet::{POSITION_PACKET_SIZE, PacketError};
 use crate::scan::{Scan, ScanAssembler};
 
@@ -16,6 +16,9 @@ use crate::scan::{Scan, ScanAssembler};
 pub const DATA_PORT: u16 = 2368;
 /// Default UDP port of position packets.
 pub const POSITION_PORT: u16 = 8308;
+/// Data packets in a row, with no packet decoded between them, whose model does not match the calibration before
+/// a source fails with [`crate::Error::CalibrationMismatch`] (one odd packet is skipped and counted).
+pub const MISMATCH_LIMIT: u32 = 8;
 
 /// Something that yields scans: a pcap replay or a live socket.
 pub trait ScanSource {
@@ -49,7 +52,7 @@ pub struct Stats {
     pub bad_header: u64,
     /// Skipped: VLS-128 or an unknown product id.
     pub unsupported_model: u64,
-    /// Skipped: the model needs more lasers than the calibration has.
+    /// Skipped: the model's laser count is not the calibration's.
     pub calibration_mismatch: u64,
 }
 
@@ -101,6 +104,8 @@ pub struct ScanBuilder {
     stats: Stats,
     /// The last packet error, for messages ("why are there no scans?").
     pub last_error: Option<PacketError>,
+    /// Calibration mismatches since the last decoded data packet.
+    mismatch_run: u32,
 }
 
 impl ScanBuilder {
@@ -111,6 +116,7 @@ impl ScanBuilder {
             assembler: ScanAssembler::new(),
             stats: Stats::default(),
             last_error: None,
+            mismatch_run: 0,
         }
     }
 
@@ -125,11 +131,15 @@ impl ScanBuilder {
         let info = match self.decoder.inspect(payload) {
             Ok(i) => i,
             Err(e) => {
+                if matches!(e, PacketError::CalibrationMismatch { .. }) {
+                    self.mismatch_run += 1;
+                }
                 self.stats.count(&e);
                 self.last_error = Some(e);
                 return false;
             }
         };
+        self.mismatch_run = 0;
         let packet_ns = sensor_time_ns(host_ns, info.toh_us);
         self.assembler
             .begin_packet(packet_ns, info.model, info.return_mode);
@@ -143,6 +153,21 @@ impl ScanBuilder {
         self.stats.points += n;
         self.stats.data_packets += 1;
         true
+    }
+
+    /// The error of a stream whose packets do not match the calibration: `Some` once [`MISMATCH_LIMIT`] data
+    /// packets in a row were of a model with another laser count. The sources return it from `next_scan`.
+    pub fn calibration_error(&self) -> Option<Error> {
+        match self.last_error {
+            Some(PacketError::CalibrationMismatch {
+                model,
+                calibration_lasers,
+            }) if self.mismatch_run >= MISMATCH_LIMIT => Some(Error::CalibrationMismatch {
+                model,
+                calibration_lasers,
+            }),
+            _ => None,
+        }
     }
 
     /// Counts a frame that carried no datagram, or a datagram for another port.

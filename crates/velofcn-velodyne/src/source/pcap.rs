@@ -162,6 +162,9 @@ impl PcapSource {
         Self::pace_to(self.pace, &mut self.clock, ts);
         if let Ok(d) = udp_datagram(&frame, self.link) {
             self.builder.feed(d.payload, host_ns);
+            if let Some(e) = self.builder.calibration_error() {
+                return Err(e);
+            }
         }
         Ok(true)
     }

@@ -108,6 +108,9 @@ impl ScanSource for UdpSource {
             }
             let payload = &self.buf[..n];
             self.builder.feed(payload, host_ns);
+            if let Some(e) = self.builder.calibration_error() {
+                return Err(e);
+            }
         }
     }
 
