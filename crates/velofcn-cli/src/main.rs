@@ -48,12 +48,43 @@ enum Command {
     Train(train::Args),
 }
 
-fn main() -> anyhow::Result<()> {
+fn main() -> std::process::ExitCode {
     tracing_subscriber::fmt()
         .with_env_filter(tracing_subscriber::EnvFilter::from_default_env())
         .with_writer(std::io::stderr)
         .init();
-    let cli = Cli::parse();
+    match run(Cli::parse()) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("{}", report(&e));
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+/// `Error: ` and the error's chain, each cause once: a cause whose text its parent's message
+/// already holds (an error that formats its source into its own message) is left out.
+fn report(e: &anyhow::Error) -> String {
+    let mut causes: Vec<String> = Vec::new();
+    for cause in e.chain() {
+        let text = cause.to_string();
+        if causes.last().is_some_and(|last| last.contains(&text)) {
+            continue;
+        }
+        causes.push(text);
+    }
+    let mut out = format!("Error: {}", causes[0]);
+    if causes.len() > 1 {
+        out.push_str("\n\nCaused by:");
+        for c in &causes[1..] {
+            out.push_str("\n    ");
+            out.push_str(c);
+        }
+    }
+    out
+}
+
+fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Decode(a) => decode::run(a),
         Command::Demo(a) => demo::run(a),
@@ -64,5 +95,39 @@ fn main() -> anyhow::Result<()> {
         Command::Realism(a) => realism::run(a),
         Command::Simulate(a) => simulate::run(a),
         Command::Train(a) => train::run(a),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::report;
+
+    /// An error that writes its source into its message, as many do.
+    #[derive(Debug)]
+    struct Repeats {
+        source: std::io::Error,
+    }
+
+    impl std::fmt::Display for Repeats {
+        fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+            write!(f, "weights file m.safetensors: {}", self.source)
+        }
+    }
+
+    impl std::error::Error for Repeats {
+        fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+            Some(&self.source)
+        }
+    }
+
+    #[test]
+    fn each_cause_is_printed_once() {
+        let io = std::io::Error::new(std::io::ErrorKind::NotFound, "no such file");
+        let e = anyhow::Error::new(Repeats { source: io }).context("loading the model");
+        assert_eq!(
+            report(&e),
+            "Error: loading the model\n\nCaused by:\n    weights file m.safetensors: no such file"
+        );
+        assert_eq!(report(&anyhow::anyhow!("one")), "Error: one");
     }
 }

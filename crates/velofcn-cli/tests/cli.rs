@@ -232,3 +232,30 @@ fn decode_fails_on_a_calibration_of_another_model_and_on_no_scan() {
     assert!(out.join("000000.bin").exists());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn launch_names_file_table_and_key_of_a_value_out_of_range_once() {
+    let dir = temp_dir("launch-range");
+    let config = dir.join("pipeline.toml");
+    let text = std::fs::read_to_string(repo("config/pipeline.toml")).unwrap();
+    std::fs::write(
+        &config,
+        text.replace("objectness_threshold = 0.5", "objectness_threshold = 2.0"),
+    )
+    .unwrap();
+    let err = run_err(&["launch", config.to_str().unwrap()]);
+    let want = format!(
+        "{}: [detect] objectness_threshold = 2.0: must be in [0, 1]",
+        config.display()
+    );
+    assert_eq!(err.matches(&want).count(), 1, "{err}");
+    // a config that cannot be read: the OS error once
+    let none = dir.join("none.toml");
+    let err = run_err(&["launch", none.to_str().unwrap()]);
+    assert_eq!(
+        err.matches("No such file").count() + err.matches("no such file").count(),
+        1,
+        "{err}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -7,6 +7,7 @@
 
 mod locate;
 mod overrides;
+mod validate;
 
 use std::path::{Path, PathBuf};
 
@@ -175,12 +176,22 @@ pub enum ConfigError {
     #[error("{0}: no such file in the working folder or beside the velofcn executable")]
     NotFound(PathBuf),
     /// The file could not be read.
-    #[error("{path}: {source}")]
+    #[error("{path}: {error}")]
     Read {
         /// The file.
         path: PathBuf,
-        /// The OS error.
-        source: std::io::Error,
+        /// The OS error (in the message, not a second cause: a chain would print it twice).
+        error: std::io::Error,
+    },
+    /// A value is out of its range.
+    #[error("{path}: {setting}: {reason}")]
+    Invalid {
+        /// The file.
+        path: PathBuf,
+        /// `[table] key = value`.
+        setting: String,
+        /// The range it must be in.
+        reason: String,
     },
     /// The TOML is malformed, has an unknown key or a wrong type (the message names the key
     /// and the line).
@@ -205,16 +216,24 @@ pub enum ConfigError {
 }
 
 impl PipelineConfig {
-    /// Reads and parses `path`.
+    /// Reads, parses and validates `path`.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+        let text = std::fs::read_to_string(path).map_err(|error| ConfigError::Read {
             path: path.into(),
-            source,
+            error,
         })?;
-        Self::parse(&text).map_err(|message| ConfigError::Parse {
+        let c = Self::parse(&text).map_err(|message| ConfigError::Parse {
             path: path.into(),
             message,
-        })
+        })?;
+        c.validate(path)?;
+        Ok(c)
+    }
+
+    /// Checks every value's range (the error names `file`, the table, the key and the value).
+    /// [`PipelineConfig::load`] runs it, and [`PipelineConfig::check`] again after overrides.
+    pub fn validate(&self, file: &Path) -> Result<(), ConfigError> {
+        validate::validate(self, file)
     }
 
     /// Loads the config at `path` wherever [`locate`] finds it (the working folder, else the
@@ -229,9 +248,11 @@ impl PipelineConfig {
         Ok((c, found))
     }
 
-    /// Checks the loaded config (after overrides) against the world: the model file must exist
-    /// unless `[model] untrained = true`. `file` is the config file, for the message.
+    /// Checks the loaded config after overrides: every value's range ([`PipelineConfig::validate`]),
+    /// and the model file must exist unless `[model] untrained = true`. `file` is the config file,
+    /// for the message.
     pub fn check(&self, file: &Path) -> Result<(), ConfigError> {
+        self.validate(file)?;
         if !self.model.untrained && !self.model.path.is_file() {
             return Err(ConfigError::ModelNotFound {
                 config: file.into(),
@@ -301,6 +322,84 @@ mod tests {
             .join("../..")
             .join(&c.model.path);
         c.check(Path::new(shipped)).unwrap();
+    }
+
+    #[test]
+    fn values_out_of_range_are_named_with_file_table_and_key() {
+        let file = Path::new("config/pipeline.toml");
+        let bad = |text: &str| {
+            PipelineConfig::parse(text)
+                .unwrap()
+                .validate(file)
+                .unwrap_err()
+                .to_string()
+        };
+        assert_eq!(
+            bad("[detect]\nobjectness_threshold = 2.0\n"),
+            "config/pipeline.toml: [detect] objectness_threshold = 2.0: must be in [0, 1]"
+        );
+        assert_eq!(
+            bad("[detect]\ndelta = -1.0\n"),
+            "config/pipeline.toml: [detect] delta = -1.0: must be in [0.001, 1000]"
+        );
+        assert_eq!(
+            bad("[detect.fit]\npasses = 9\n"),
+            "config/pipeline.toml: [detect.fit] passes = 9: must be in [1, 5]"
+        );
+        assert_eq!(
+            bad("[detect.size_gate]\nmin_width = 3.0\n"),
+            "config/pipeline.toml: [detect.size_gate] max_width = 2.2: must be >= min_width = 3.0"
+        );
+        assert_eq!(
+            bad("[detect.rank]\nmax_bev_iou = 1.5\n"),
+            "config/pipeline.toml: [detect.rank] max_bev_iou = 1.5: must be in [0, 1]"
+        );
+        assert!(
+            bad("[source]\nrate_hz = -5.0\n")
+                .starts_with("config/pipeline.toml: [source] rate_hz = -5.0: ")
+        );
+        assert!(
+            bad("[tracker]\nmin_iou = 2.0\n")
+                .starts_with("config/pipeline.toml: [tracker] min_iou = 2.0: ")
+        );
+        let projection = "[projection]\ndelta_theta_deg = 0.17578125\ndelta_phi_deg = 0.425\nazimuth_fov_deg = [-45.0, 45.0]\nelevation_range_deg = [-25.0, 2.2]\ncols = 512\n";
+        assert!(
+            bad(&format!("{projection}rows = 32\n"))
+                .starts_with("config/pipeline.toml: [projection] rows, cols = (32, 512): ")
+        );
+        assert!(
+            bad(&format!(
+                "{}rows = 64\n",
+                projection.replace("0.425", "0.0")
+            ))
+            .starts_with("config/pipeline.toml: [projection] delta_phi_deg = 0.0: ")
+        );
+        assert!(
+            bad("[ipc.box_map]\nbuffer_size = 0\n")
+                .starts_with("config/pipeline.toml: [ipc.box_map] buffer_size = 0: ")
+        );
+        assert!(
+            bad("[process.infer]\ncpus = [100000]\n")
+                .starts_with("config/pipeline.toml: [process.infer] cpus = [100000]: ")
+        );
+        // load validates, naming the file it read
+        let dir = std::env::temp_dir().join(format!("velofcn_config_range_{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("p.toml");
+        std::fs::write(&path, "[detect]\nobjectness_threshold = 2.0\n").unwrap();
+        let e = PipelineConfig::load(&path).unwrap_err().to_string();
+        assert!(
+            e.starts_with(&format!(
+                "{}: [detect] objectness_threshold",
+                path.display()
+            )),
+            "{e}"
+        );
+        // a read error is one cause, printed once
+        let e = PipelineConfig::load(&dir.join("none.toml")).unwrap_err();
+        assert!(std::error::Error::source(&e).is_none(), "{e}");
+        std::fs::remove_dir_all(&dir).ok();
+        PipelineConfig::default().validate(file).unwrap();
     }
 
     #[test]

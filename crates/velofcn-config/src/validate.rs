@@ -1,0 +1,246 @@
+//! Range checks of every value of the pipeline config, each error naming the file, the table, the
+//! key and the value (`config/pipeline.toml: [detect] objectness_threshold = 2.0: must be in [0, 1]`).
+//!
+//! The detector's own `validate` (velofcn-detector) runs after these as a backstop, its message
+//! given the file and table too; the ranges here are the same or tighter.
+
+use std::fmt::Debug;
+use std::path::Path;
+
+use velofcn_ipc::TopicQos;
+
+use crate::{ConfigError, PipelineConfig};
+
+/// One table of one file.
+struct Table<'a> {
+    file: &'a Path,
+    table: &'a str,
+}
+
+type Checked = Result<(), ConfigError>;
+
+impl Table<'_> {
+    fn fail(&self, key: &str, value: impl Debug, reason: impl Into<String>) -> ConfigError {
+        ConfigError::Invalid {
+            path: self.file.into(),
+            setting: format!("[{}] {key} = {value:?}", self.table),
+            reason: reason.into(),
+        }
+    }
+
+    /// `lo <= v <= hi`, finite.
+    fn within(&self, key: &str, v: f64, lo: f64, hi: f64) -> Checked {
+        if v.is_finite() && (lo..=hi).contains(&v) {
+            Ok(())
+        } else {
+            Err(self.fail(key, v, format!("must be in [{lo}, {hi}]")))
+        }
+    }
+
+    /// `v >= lo`, finite.
+    fn at_least(&self, key: &str, v: f64, lo: f64) -> Checked {
+        if v.is_finite() && v >= lo {
+            Ok(())
+        } else {
+            Err(self.fail(key, v, format!("must be a finite number >= {lo}")))
+        }
+    }
+
+    /// `v > 0`, finite.
+    fn positive(&self, key: &str, v: f64) -> Checked {
+        if v.is_finite() && v > 0.0 {
+            Ok(())
+        } else {
+            Err(self.fail(key, v, "must be a finite number > 0"))
+        }
+    }
+
+    /// An integer `>= lo`.
+    fn count(&self, key: &str, v: u64, lo: u64) -> Checked {
+        if v >= lo {
+            Ok(())
+        } else {
+            Err(self.fail(key, v, format!("must be >= {lo}")))
+        }
+    }
+
+    /// An integer in `[lo, hi]`.
+    fn count_within(&self, key: &str, v: u64, lo: u64, hi: u64) -> Checked {
+        if (lo..=hi).contains(&v) {
+            Ok(())
+        } else {
+            Err(self.fail(key, v, format!("must be in [{lo}, {hi}]")))
+        }
+    }
+
+    /// `[min, max]` with `lo <= min < max <= hi`.
+    fn span(&self, key: &str, v: [f64; 2], lo: f64, hi: f64) -> Checked {
+        let [a, b] = v;
+        if a.is_finite() && b.is_finite() && lo <= a && a < b && b <= hi {
+            Ok(())
+        } else {
+            Err(self.fail(
+                key,
+                v,
+                format!("must be [min, max] with {lo} <= min < max <= {hi}"),
+            ))
+        }
+    }
+
+    /// `min_key <= max_key`, both finite and >= 0.
+    fn bounds(&self, min_key: &str, min: f64, max_key: &str, max: f64) -> Checked {
+        self.at_least(min_key, min, 0.0)?;
+        self.at_least(max_key, max, 0.0)?;
+        if min > max {
+            return Err(self.fail(max_key, max, format!("must be >= {min_key} = {min:?}")));
+        }
+        Ok(())
+    }
+
+    fn qos(&self, q: &TopicQos) -> Checked {
+        for (key, v) in [
+            ("max_subscribers", q.max_subscribers),
+            ("max_publishers", q.max_publishers),
+            ("buffer_size", q.buffer_size),
+            ("max_borrowed", q.max_borrowed),
+            ("max_loaned", q.max_loaned),
+        ] {
+            self.count_within(key, v as u64, 1, 1024)?;
+        }
+        self.count_within("history_size", q.history_size as u64, 0, 1024)
+    }
+}
+
+/// Checks every value's range; `file` names the config in the message.
+pub(crate) fn validate(c: &PipelineConfig, file: &Path) -> Checked {
+    let t = |table| Table { file, table };
+
+    let s = t("source");
+    s.at_least("rate_hz", c.source.rate_hz, 0.0)?;
+
+    let p = t("projection");
+    let pr = &c.projection;
+    p.within("delta_theta_deg", pr.delta_theta_deg, 1e-3, 90.0)?;
+    p.within("delta_phi_deg", pr.delta_phi_deg, 1e-3, 90.0)?;
+    p.span("azimuth_fov_deg", pr.azimuth_fov_deg, -180.0, 180.0)?;
+    p.span("elevation_range_deg", pr.elevation_range_deg, -90.0, 90.0)?;
+    p.count_within("rows", pr.rows as u64, 1, 4096)?;
+    p.count_within("cols", pr.cols as u64, 1, 16384)?;
+    // rows and cols must span the ranges at the steps: the projector's own check
+    if let Err(e) = velofcn_geom::Projector::new(*pr) {
+        return Err(p.fail("rows, cols", (pr.rows, pr.cols), e.to_string()));
+    }
+
+    let d = t("detect");
+    let dc = &c.detect;
+    d.within(
+        "objectness_threshold",
+        f64::from(dc.objectness_threshold),
+        0.0,
+        1.0,
+    )?;
+    d.within("delta", dc.delta, 1e-3, 1e3)?;
+    d.count("min_score", u64::from(dc.min_score), 1)?;
+    d.within("inside_margin", dc.inside_margin, -0.49, 10.0)?;
+    if !(dc.max_coordinate.is_finite() && dc.max_coordinate > 0.0 && dc.max_coordinate <= 1e6) {
+        return Err(d.fail("max_coordinate", dc.max_coordinate, "must be in (0, 1e6]"));
+    }
+    d.within("min_extent", dc.min_extent, 0.0, 100.0)?;
+    d.within("centre_reach", dc.centre_reach, 0.0, 100.0)?;
+
+    let f = t("detect.fit");
+    let fc = &dc.fit;
+    f.within("margin", fc.margin, 0.0, 10.0)?;
+    f.within("clearance", fc.clearance, 0.0, 3.0)?;
+    f.count("min_points", fc.min_points as u64, 3)?;
+    f.within("yaw_range_deg", fc.yaw_range_deg, 0.0, 90.0)?;
+    f.within("yaw_step_deg", fc.yaw_step_deg, 0.05, 45.0)?;
+    f.within("trim", fc.trim, 0.0, 0.25)?;
+    f.within("max_shift", fc.max_shift, 0.0, 10.0)?;
+    f.within("full_span", fc.full_span, 0.5, 1.0)?;
+    f.count_within("passes", u64::from(fc.passes), 1, 5)?;
+    f.within("min_span", fc.min_span, 0.0, 1.0)?;
+    f.count("search_points", fc.search_points as u64, 16)?;
+    f.within("face_band", fc.face_band, 0.0, 2.0)?;
+
+    let g = t("detect.size_gate");
+    let gc = &dc.size_gate;
+    g.bounds("min_length", gc.min_length, "max_length", gc.max_length)?;
+    g.bounds("min_width", gc.min_width, "max_width", gc.max_width)?;
+
+    let r = t("detect.rank");
+    let rc = &dc.rank;
+    r.within("count_exp", rc.count_exp, 0.0, 8.0)?;
+    r.within("support_exp", rc.support_exp, 0.0, 8.0)?;
+    r.within("purity_exp", rc.purity_exp, 0.0, 8.0)?;
+    r.within("max_bev_iou", rc.max_bev_iou, 0.0, 1.0)?;
+
+    let k = t("tracker");
+    let kc = &c.tracker;
+    k.count("min_hits", u64::from(kc.min_hits), 1)?;
+    k.within("min_iou", kc.min_iou, 0.0, 1.0)?;
+    k.positive("max_distance", kc.max_distance)?;
+    k.positive("max_dt", kc.max_dt)?;
+    k.at_least("accel_noise", kc.accel_noise, 0.0)?;
+    k.at_least("yaw_noise", kc.yaw_noise, 0.0)?;
+    k.positive("position_std", kc.position_std)?;
+    k.positive("yaw_std", kc.yaw_std)?;
+    k.positive("size_std", kc.size_std)?;
+    k.positive("init_velocity_std", kc.init_velocity_std)?;
+
+    t("ipc.point_map").qos(&c.ipc.point_map)?;
+    t("ipc.box_map").qos(&c.ipc.box_map)?;
+    t("ipc.detections").qos(&c.ipc.detections)?;
+    t("ipc.tracks").qos(&c.ipc.tracks)?;
+
+    let cpus = std::thread::available_parallelism().map_or(1024, |n| n.get().max(1024));
+    for (table, pc) in [
+        ("process.ingest", &c.process.ingest),
+        ("process.infer", &c.process.infer),
+        ("process.detect", &c.process.detect),
+    ] {
+        let pt = t(table);
+        if let Some(&cpu) = pc.cpus.iter().find(|&&cpu| cpu >= cpus) {
+            return Err(pt.fail(
+                "cpus",
+                &pc.cpus,
+                format!("CPU {cpu} is not a CPU number (< {cpus})"),
+            ));
+        }
+        pt.count_within("threads", pc.threads as u64, 0, 1024)?;
+    }
+
+    // The detector's own checks, as a backstop for a field added there and not here.
+    if let Err(e) = dc.validate() {
+        return Err(d.fail_detector(e));
+    }
+    if let Err(e) = kc.validate() {
+        return Err(k.fail_detector(e));
+    }
+    Ok(())
+}
+
+impl Table<'_> {
+    /// A `velofcn_detector` range error, with the file and table (a dotted field names a sub-table).
+    fn fail_detector(&self, e: velofcn_detector::DetectError) -> ConfigError {
+        match e {
+            velofcn_detector::DetectError::InvalidConfig { field, reason } => {
+                let (sub, key) = field.rsplit_once('.').unwrap_or(("", field));
+                let table = if sub.is_empty() {
+                    self.table.to_string()
+                } else {
+                    format!("{}.{sub}", self.table)
+                };
+                ConfigError::Invalid {
+                    path: self.file.into(),
+                    setting: format!("[{table}] {key}"),
+                    reason,
+                }
+            }
+            other => ConfigError::Parse {
+                path: self.file.into(),
+                message: format!("[{}]: {other}", self.table),
+            },
+        }
+    }
+}
