@@ -145,6 +145,33 @@ pub struct SceneConfig {
     pub max_slope: f64,
     /// Amplitude of the gentle ground undulation, metres.
     pub undulation: f64,
+    /// Probability that a side of the street has a row of parked cars along the kerb.
+    pub parked_row_probability: f64,
+    /// Probability that a parked row is angled or perpendicular (in a wider bay) instead of parallel.
+    pub angled_row_probability: f64,
+    /// Range of a row's occupancy: the probability that each space of the row holds a car.
+    pub parked_occupancy: [f64; 2],
+    /// Range of the gap between neighbouring parked cars of a row, metres (bumper to bumper, or side to side
+    /// in angled rows).
+    pub parked_gap: [f64; 2],
+    /// Probability that a parallel-parked car has a second car double-parked beside it, in the lane.
+    pub double_parked_probability: f64,
+    /// Probability that a side of the street has a kerb step up to the pavement.
+    pub kerb_probability: f64,
+    /// Range of the kerb height, metres.
+    pub kerb_height: [f64; 2],
+    /// Range of the pavement width beyond the kerb, metres.
+    pub sidewalk_width: [f64; 2],
+    /// Probability that a side of the street has hedges (rows of foliage blobs) along the kerb or the back of
+    /// the pavement.
+    pub hedge_probability: f64,
+    /// Probability that a side of the street has fences (boards or wire mesh on posts) behind the pavement.
+    pub fence_probability: f64,
+    /// Range of the facades' distance from the road's centre line, metres (sides with a parking lot add 14).
+    pub building_distance: [f64; 2],
+    /// Scenery (buildings, walls, hedges, fences, poles, trees) is placed along the street within this many
+    /// metres of the sensor (real scans have almost nothing beyond 80 m).
+    pub scenery_range: f64,
 }
 
 impl Default for SceneConfig {
@@ -162,6 +189,18 @@ impl Default for SceneConfig {
             building_probability: 0.75,
             max_slope: 0.02,
             undulation: 0.04,
+            parked_row_probability: 0.7,
+            angled_row_probability: 0.12,
+            parked_occupancy: [0.55, 1.0],
+            parked_gap: [0.5, 1.5],
+            double_parked_probability: 0.03,
+            kerb_probability: 0.85,
+            kerb_height: [0.08, 0.18],
+            sidewalk_width: [2.0, 5.0],
+            hedge_probability: 0.3,
+            fence_probability: 0.25,
+            building_distance: [8.0, 30.0],
+            scenery_range: 80.0,
         }
     }
 }

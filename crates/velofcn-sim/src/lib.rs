@@ -24,6 +24,7 @@
 //! ```
 #![warn(missing_docs)]
 
+mod bodies;
 pub mod config;
 mod error;
 pub mod ground;

@@ -6,6 +6,8 @@ use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use velofcn_kitti::ObjectType;
 
+pub use crate::bodies::{BodyStyle, car, car_of, van};
+
 /// One part in the object frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Part {
@@ -29,12 +31,12 @@ pub struct Model {
 const TIRE: Material = Material::solid(0.05, 0.02);
 const DARK_TRIM: Material = Material::solid(0.09, 0.03);
 
-fn prism(cx: f64, cy: f64, l: f64, w: f64, z0: f64, z1: f64) -> Shape {
+pub(crate) fn prism(cx: f64, cy: f64, l: f64, w: f64, z0: f64, z1: f64) -> Shape {
     Shape::prism(cx, cy, l, w, 0.0, z0, z1)
 }
 
 /// A car paint: dark, grey/silver, white or coloured.
-fn paint(rng: &mut ChaCha8Rng) -> Material {
+pub(crate) fn paint(rng: &mut ChaCha8Rng) -> Material {
     let u: f64 = rng.random();
     let rho = if u < 0.3 {
         rng.random_range(0.04..0.12)
@@ -48,7 +50,7 @@ fn paint(rng: &mut ChaCha8Rng) -> Material {
     Material::solid(rho as f32, 0.05)
 }
 
-fn wheels(parts: &mut Vec<Part>, xs: &[f64], half_track: f64, radius: f64, width: f64) {
+pub(crate) fn wheels(parts: &mut Vec<Part>, xs: &[f64], half_track: f64, radius: f64, width: f64) {
     for &x in xs {
         for side in [-1.0, 1.0] {
             parts.push(Part {
@@ -56,141 +58,6 @@ fn wheels(parts: &mut Vec<Part>, xs: &[f64], half_track: f64, radius: f64, width
                 material: TIRE,
             });
         }
-    }
-}
-
-/// A passenger car (sedan, hatchback, wagon or SUV) with KITTI-like dimensions (mean h 1.53, w 1.63, l 3.88).
-///
-/// Parts: four tyres; bumpers at both ends and sills between the wheels, which leave the wheel arches open down to
-/// the tyres; the body up to the belt line; the greenhouse (glass sides except the pillars, metal roof) set back
-/// and narrower than the body (tumblehome).
-pub fn car(rng: &mut ChaCha8Rng) -> Model {
-    let style: f64 = rng.random();
-    let (l, w, h, cab_frac, cab_shift): (f64, f64, f64, f64, f64) = if style < 0.45 {
-        // Sedan: cabin in the middle, trunk behind.
-        (
-            rng.random_range(3.9..4.8),
-            rng.random_range(1.6..1.85),
-            rng.random_range(1.38..1.52),
-            0.5,
-            -0.04,
-        )
-    } else if style < 0.7 {
-        // Hatchback: short, cabin to the rear.
-        (
-            rng.random_range(3.4..4.1),
-            rng.random_range(1.55..1.75),
-            rng.random_range(1.42..1.56),
-            0.58,
-            -0.12,
-        )
-    } else if style < 0.82 {
-        // Wagon.
-        (
-            rng.random_range(4.3..4.9),
-            rng.random_range(1.65..1.85),
-            rng.random_range(1.42..1.55),
-            0.62,
-            -0.1,
-        )
-    } else {
-        // SUV.
-        (
-            rng.random_range(4.0..4.8),
-            rng.random_range(1.7..1.95),
-            rng.random_range(1.6..1.85),
-            0.6,
-            -0.1,
-        )
-    };
-    let paint = paint(rng);
-    let r = rng.random_range(0.29..0.34) * (h / 1.45).sqrt();
-    let wheel_x = l / 2.0 - rng.random_range(0.65..0.9);
-    let belt = h * rng.random_range(0.58..0.64);
-    let mut parts = Vec::with_capacity(10);
-    wheels(&mut parts, &[wheel_x, -wheel_x], w / 2.0 - 0.15, r, 0.2);
-    let bumper_len = l / 2.0 - wheel_x - r;
-    for side in [-1.0, 1.0] {
-        parts.push(Part {
-            shape: prism(
-                side * (l / 2.0 - bumper_len / 2.0),
-                0.0,
-                bumper_len,
-                w - 0.04,
-                0.22,
-                2.0 * r,
-            ),
-            material: paint,
-        });
-    }
-    parts.push(Part {
-        shape: prism(0.0, 0.0, 2.0 * (wheel_x - r) - 0.05, w - 0.06, 0.2, 2.0 * r),
-        material: paint,
-    });
-    parts.push(Part {
-        shape: prism(0.0, 0.0, l - 0.1, w, 2.0 * r, belt),
-        material: paint,
-    });
-    let cab_len = l * cab_frac;
-    parts.push(Part {
-        shape: prism(l * cab_shift, 0.0, cab_len, w - 0.18, belt, h),
-        material: Material {
-            surface: Surface::Cabin {
-                glass_half: (cab_len / 2.0 - 0.22) as f32,
-                glass_p: 0.15,
-            },
-            ..paint
-        },
-    });
-    Model {
-        kind: Some(ObjectType::Car),
-        parts,
-        size: [l, w, h],
-    }
-}
-
-/// A van: tall box body, glass only around the front seats.
-pub fn van(rng: &mut ChaCha8Rng) -> Model {
-    let (l, w, h) = (
-        rng.random_range(4.4..5.6),
-        rng.random_range(1.85..2.05),
-        rng.random_range(1.9..2.4),
-    );
-    let paint = paint(rng);
-    let r = 0.34;
-    let wheel_x = l / 2.0 - 0.8;
-    let mut parts = Vec::with_capacity(10);
-    wheels(&mut parts, &[wheel_x, -wheel_x], w / 2.0 - 0.17, r, 0.22);
-    let hood = rng.random_range(0.5..0.9);
-    parts.push(Part {
-        shape: prism(0.0, 0.0, l - 0.05, w, 2.0 * r, 1.05),
-        material: paint,
-    });
-    parts.push(Part {
-        shape: prism(0.0, 0.0, 2.0 * (wheel_x - r), w - 0.05, 0.25, 2.0 * r),
-        material: paint,
-    });
-    let front_len = 1.0;
-    let front_x = l / 2.0 - hood - front_len / 2.0;
-    parts.push(Part {
-        shape: prism(front_x, 0.0, front_len, w - 0.1, 1.05, h - 0.05),
-        material: Material {
-            surface: Surface::Cabin {
-                glass_half: 0.35,
-                glass_p: 0.15,
-            },
-            ..paint
-        },
-    });
-    let rear_len = l - hood - front_len;
-    parts.push(Part {
-        shape: prism(-l / 2.0 + rear_len / 2.0, 0.0, rear_len, w - 0.04, 1.05, h),
-        material: paint,
-    });
-    Model {
-        kind: Some(ObjectType::Van),
-        parts,
-        size: [l, w, h],
     }
 }
 
@@ -363,23 +230,34 @@ pub fn vegetation(rng: &mut ChaCha8Rng) -> Model {
         },
     };
     if rng.random_bool(0.3) {
-        let (a, b, c) = (
-            rng.random_range(0.6..2.5),
-            rng.random_range(0.5..1.5),
-            rng.random_range(0.4..1.0),
-        );
-        let parts = vec![Part {
-            shape: Shape::Ellipsoid {
-                c: [0.0, 0.0, c * 0.8],
-                r: [a, b, c],
-                rot: [1.0, 0.0],
-            },
-            material: leaves,
-        }];
+        // A bush: a few overlapping foliage blobs.
+        let n = rng.random_range(2..=4);
+        let mut parts = Vec::with_capacity(n);
+        for _ in 0..n {
+            let r = [
+                rng.random_range(0.4..1.3),
+                rng.random_range(0.35..1.0),
+                rng.random_range(0.3..0.8),
+            ];
+            let c = [
+                rng.random_range(-0.6..0.6),
+                rng.random_range(-0.4..0.4),
+                r[2] * rng.random_range(0.6..1.0),
+            ];
+            parts.push(Part {
+                shape: Shape::Ellipsoid {
+                    c,
+                    r,
+                    rot: [1.0, 0.0],
+                },
+                material: leaves,
+            });
+        }
+        let size = footprint(&parts);
         return Model {
             kind: None,
             parts,
-            size: [2.0 * a, 2.0 * b, 1.8 * c],
+            size,
         };
     }
     let trunk_h = rng.random_range(1.8..3.5);
@@ -426,5 +304,166 @@ pub fn building(rng: &mut ChaCha8Rng, length: f64, depth: f64) -> Model {
         kind: None,
         parts,
         size: [length, depth, h],
+    }
+}
+
+/// Foliage of a hedge or bush.
+fn foliage(rng: &mut ChaCha8Rng) -> Material {
+    Material {
+        reflectance: rng.random_range(0.3..0.45),
+        spread: 0.12,
+        surface: Surface::Foliage {
+            mean_free_path: rng.random_range(0.3..1.0),
+        },
+    }
+}
+
+/// The size `[l, w, h]` of the box centred on the object's ground point (x, y = 0, z from 0) around all parts.
+fn footprint(parts: &[Part]) -> [f64; 3] {
+    let (mut hx, mut hy, mut top) = (0.0f64, 0.0f64, 0.0f64);
+    for p in parts {
+        let (x, y, z) = match p.shape {
+            Shape::Prism { c, half, rot, z } => (
+                c[0].abs() + (rot[0] * half[0]).abs() + (rot[1] * half[1]).abs(),
+                c[1].abs() + (rot[1] * half[0]).abs() + (rot[0] * half[1]).abs(),
+                z[1],
+            ),
+            Shape::Cylinder { c, r, z } => (c[0].abs() + r, c[1].abs() + r, z[1]),
+            Shape::Ellipsoid { c, r, rot } => (
+                c[0].abs() + (rot[0] * r[0]).hypot(rot[1] * r[1]),
+                c[1].abs() + (rot[1] * r[0]).hypot(rot[0] * r[1]),
+                c[2] + r[2],
+            ),
+        };
+        (hx, hy, top) = (hx.max(x), hy.max(y), top.max(z));
+    }
+    [2.0 * hx, 2.0 * hy, top]
+}
+
+/// A hedge `length` metres long along x: a row of overlapping foliage ellipsoids of varying size and height,
+/// irregular in plan and on top.
+pub fn hedge(rng: &mut ChaCha8Rng, length: f64) -> Model {
+    let leaves = foliage(rng);
+    let h = rng.random_range(0.6..1.9);
+    let depth = rng.random_range(0.5..1.3);
+    let n = ((length / rng.random_range(1.6..2.6)).ceil() as usize).max(2);
+    let step = length / n as f64;
+    let mut parts = Vec::with_capacity(n);
+    for i in 0..n {
+        let rz = 0.5 * h * rng.random_range(0.8..1.1);
+        let ra = (0.5 * step * rng.random_range(1.1..1.5)).min(length / 2.0);
+        let x = -length / 2.0 + (i as f64 + 0.5) * step;
+        parts.push(Part {
+            shape: Shape::Ellipsoid {
+                c: [
+                    x.clamp(-length / 2.0 + ra, length / 2.0 - ra),
+                    rng.random_range(-0.1..0.1),
+                    rz * rng.random_range(0.8..1.0),
+                ],
+                r: [ra, 0.5 * depth * rng.random_range(0.8..1.1), rz],
+                rot: [1.0, 0.0],
+            },
+            material: leaves,
+        });
+    }
+    let size = footprint(&parts);
+    Model {
+        kind: None,
+        parts,
+        size,
+    }
+}
+
+/// A fence `length` metres long along x: a thin panel (boards, or a wire mesh that lets part of the pulses
+/// through) on posts every 2.5-4 m.
+pub fn fence(rng: &mut ChaCha8Rng, length: f64) -> Model {
+    let h = rng.random_range(0.8..2.0);
+    let panel = if rng.random_bool(0.5) {
+        Material::solid(rng.random_range(0.15..0.4), 0.08)
+    } else {
+        Material {
+            reflectance: rng.random_range(0.2..0.45),
+            spread: 0.1,
+            surface: Surface::Foliage {
+                mean_free_path: rng.random_range(0.03..0.1),
+            },
+        }
+    };
+    let post = Material::solid(rng.random_range(0.2..0.45), 0.06);
+    let thick = rng.random_range(0.03..0.06);
+    let bottom = rng.random_range(0.0..0.15);
+    let mut parts = vec![Part {
+        shape: prism(0.0, 0.0, length, thick, bottom, h),
+        material: panel,
+    }];
+    let n = ((length / rng.random_range(2.5..4.0)).ceil() as usize).max(1);
+    for i in 0..=n {
+        parts.push(Part {
+            shape: Shape::Cylinder {
+                c: [
+                    -length / 2.0 + 0.05 + i as f64 * (length - 0.1) / n as f64,
+                    0.0,
+                ],
+                r: 0.05,
+                z: [0.0, h + 0.05],
+            },
+            material: post,
+        });
+    }
+    let size = footprint(&parts);
+    Model {
+        kind: None,
+        parts,
+        size,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    #[test]
+    fn hedges_fences_and_bushes_are_irregular_and_inside_their_size() {
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        for k in 0..40 {
+            let len = 2.0 + k as f64 * 0.4;
+            let models = [
+                hedge(&mut rng, len),
+                fence(&mut rng, len),
+                vegetation(&mut rng),
+            ];
+            for m in &models {
+                let [l, w, h] = m.size;
+                let f = footprint(&m.parts);
+                assert!(l > 0.0 && w > 0.0 && h > 0.0);
+                assert!(
+                    (0..3).all(|k| f[k] <= m.size[k] + 1e-9),
+                    "{f:?} {:?}",
+                    m.size
+                );
+            }
+            assert!(footprint(&models[0].parts) == models[0].size);
+            let (hg, fe) = (&models[0], &models[1]);
+            assert!(hg.size[0] <= len + 1e-9 && hg.parts.len() >= 2);
+            assert!(
+                hg.parts
+                    .iter()
+                    .all(|p| matches!(p.shape, Shape::Ellipsoid { .. }))
+            );
+            let radii: Vec<f64> = hg
+                .parts
+                .iter()
+                .map(|p| match p.shape {
+                    Shape::Ellipsoid { r, .. } => r[2],
+                    _ => unreachable!(),
+                })
+                .collect();
+            assert!(
+                radii.iter().any(|&r| (r - radii[0]).abs() > 1e-6),
+                "varying sizes"
+            );
+            assert!(fe.size[1] < 0.11 && (fe.size[0] - len).abs() < 1e-9 && fe.parts.len() >= 2);
+        }
     }
 }

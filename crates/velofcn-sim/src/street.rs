@@ -1,7 +1,7 @@
 //! Street layouts: a straight road with driving lanes and parking lanes, parked rows, traffic, a parking lot,
 //! sidewalks with pedestrians, poles and trees, buildings and walls behind them.
 
-use crate::config::SimConfig;
+use crate::config::{SceneConfig, SimConfig};
 use crate::ground::{Ground, Road};
 use crate::objects::{self, Model};
 use crate::world::{Actor, World};
@@ -66,6 +66,129 @@ struct Slot {
     yaw: f64,
     speed: f64,
     parked: bool,
+    /// The vehicle, when the layout needed its size (parked rows); otherwise drawn at placement.
+    model: Option<Model>,
+    /// Clearance to other objects, metres.
+    margin: f64,
+}
+
+/// How a side's parking lane is used.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Row {
+    /// Cars parallel to the kerb, nose to tail.
+    Parallel,
+    /// Cars side by side at this angle to the street (radians, up to a right angle) in a wider bay.
+    Angled(f64),
+}
+
+impl Row {
+    /// Width of the parking lane, metres.
+    fn lane_width(self) -> f64 {
+        match self {
+            Row::Parallel => 2.3,
+            Row::Angled(th) => 5.2 * th.sin() + 2.0 * th.cos() + 0.3,
+        }
+    }
+}
+
+/// A draw from the closed range `r` (its ends in either order).
+fn draw(rng: &mut ChaCha8Rng, r: [f64; 2]) -> f64 {
+    let (lo, hi) = (r[0].min(r[1]), r[0].max(r[1]));
+    if lo < hi {
+        rng.random_range(lo..=hi)
+    } else {
+        lo
+    }
+}
+
+/// A coin with probability `p` (clamped to [0, 1]).
+fn coin(rng: &mut ChaCha8Rng, p: f64) -> bool {
+    rng.random_bool(p.clamp(0.0, 1.0))
+}
+
+/// A passenger car or, by `van_fraction`, a van (trucks only in traffic).
+fn vehicle(rng: &mut ChaCha8Rng, sc: &SceneConfig, parked: bool) -> Model {
+    let u: f64 = rng.random();
+    if u < sc.truck_fraction && !parked {
+        objects::truck(rng)
+    } else if u < sc.truck_fraction + sc.van_fraction {
+        objects::van(rng)
+    } else {
+        objects::car(rng)
+    }
+}
+
+/// The slots of a row of parked cars on `side` (-1 right, +1 left) of `road`, whose paved half width is `hw`,
+/// in a parking lane `pw` wide; `heading` is the road's. Neighbours keep the row's gap between their bodies.
+fn parked_row(
+    rng: &mut ChaCha8Rng,
+    sc: &SceneConfig,
+    road: &Road,
+    side: f64,
+    row: Row,
+    hw: f64,
+) -> Vec<Slot> {
+    let heading = road.heading();
+    let pw = row.lane_width();
+    let occupancy = draw(rng, sc.parked_occupancy).clamp(0.0, 1.0);
+    let forward = side < 0.0 || rng.random_bool(0.4);
+    let mut slots = Vec::new();
+    let mut a = rng.random_range(-55.0..-45.0);
+    let mut prev_half = 0.0;
+    while a < 0.9 * sc.scenery_range {
+        let model = vehicle(rng, sc, true);
+        let [l, w, _] = model.size;
+        let gap = draw(rng, sc.parked_gap).max(0.0);
+        let (pos, yaw, half) = match row {
+            Row::Parallel => {
+                let flip = if forward ^ rng.random_bool(0.1) {
+                    0.0
+                } else {
+                    PI
+                };
+                let across = side * (hw - 0.25 - w / 2.0 + rng.random_range(-0.08..0.08));
+                let centre = a + prev_half + gap + l / 2.0;
+                let yaw = heading + flip + rng.random_range(-0.03..0.03);
+                (road.world(centre, across), yaw, l / 2.0)
+            }
+            Row::Angled(th) => {
+                // Side by side: the along-street step that leaves `gap` between the bodies' long sides.
+                let centre = a + (prev_half + gap + w / 2.0) / th.sin();
+                let nose_out = if rng.random_bool(0.2) { PI } else { 0.0 };
+                let yaw = heading - side * th + nose_out + rng.random_range(-0.03..0.03);
+                let across = side * (hw - pw / 2.0 + 0.15);
+                (road.world(centre, across), yaw, w / 2.0)
+            }
+        };
+        let (along, across) = road.local(pos[0], pos[1]);
+        a = along;
+        prev_half = half;
+        if !rng.random_bool(occupancy) {
+            continue;
+        }
+        let double = row == Row::Parallel && coin(rng, sc.double_parked_probability);
+        slots.push(Slot {
+            pos,
+            yaw,
+            speed: 0.0,
+            parked: true,
+            model: Some(model),
+            margin: 0.12,
+        });
+        if double {
+            let m = vehicle(rng, sc, true);
+            let off = across - side * (w / 2.0 + m.size[1] / 2.0 + rng.random_range(0.3..0.7));
+            slots.push(Slot {
+                pos: road.world(along + rng.random_range(-1.0..1.0), off),
+                yaw: yaw + rng.random_range(-0.12..0.12),
+                speed: 0.0,
+                parked: true,
+                model: Some(m),
+                margin: 0.2,
+            });
+        }
+    }
+    slots
 }
 
 /// Generates one world: the sensor at the origin in a driving lane, 1.73 m above the road.
@@ -76,11 +199,20 @@ pub fn generate(cfg: &SimConfig, rng: &mut ChaCha8Rng) -> World {
     let left = [-dir[1], dir[0]];
     let lanes = rng.random_range(2..=4usize);
     let lw = rng.random_range(3.2..3.7);
-    let park = [rng.random_bool(0.65), rng.random_bool(0.55)]; // right, left
-    let pw = 2.3;
-    let paved = lanes as f64 * lw + pw * (park[0] as u8 + park[1] as u8) as f64;
+    let mut rows = [None; 2]; // right, left
+    for r in &mut rows {
+        if coin(rng, sc.parked_row_probability) {
+            *r = Some(if coin(rng, sc.angled_row_probability) {
+                Row::Angled(rng.random_range(0.7..FRAC_PI_2))
+            } else {
+                Row::Parallel
+            });
+        }
+    }
+    let pw = rows.map(|r| r.map_or(0.0, Row::lane_width));
+    let paved = lanes as f64 * lw + pw[0] + pw[1];
     let hw = paved / 2.0;
-    let first_lane = -hw + if park[0] { pw } else { 0.0 };
+    let first_lane = -hw + pw[0];
     let forward_lanes = lanes.div_ceil(2);
     let ego_lane = rng.random_range(0..forward_lanes);
     let ego_across = first_lane + (ego_lane as f64 + 0.5) * lw;
@@ -103,7 +235,15 @@ pub fn generate(cfg: &SimConfig, rng: &mut ChaCha8Rng) -> World {
         ]
     };
     let waves = [wave(), wave()];
-    let ground = Ground::new(cfg.sensor.height, slope, waves, road);
+    let kerb = |rng: &mut ChaCha8Rng| {
+        if coin(rng, sc.kerb_probability) {
+            draw(rng, sc.kerb_height).clamp(0.0, 0.5)
+        } else {
+            0.0
+        }
+    };
+    let kerbs = [kerb(rng), kerb(rng)];
+    let ground = Ground::new(cfg.sensor.height, slope, waves, road).with_kerb(kerbs);
     let mut placer = Placer {
         boxes: Vec::new(),
         actors: Vec::new(),
@@ -118,29 +258,17 @@ pub fn generate(cfg: &SimConfig, rng: &mut ChaCha8Rng) -> World {
         heading,
     ));
 
-    // Vehicle slots: parked rows along the curbs, traffic in the lanes, maybe a parking lot.
-    let mut slots = Vec::new();
-    for (side, &has) in [-1.0, 1.0].iter().zip(&park) {
-        if !has {
-            continue;
-        }
-        let occupancy = rng.random_range(0.4..0.95);
-        let mut a = rng.random_range(-60.0..-50.0);
-        while a < 90.0 {
-            let gap = rng.random_range(5.0..7.5);
-            if rng.random_bool(occupancy) {
-                let flip = if rng.random_bool(0.15) { PI } else { 0.0 };
-                let p = road.world(a, side * (hw - 1.15 + rng.random_range(-0.1..0.1)));
-                slots.push(Slot {
-                    pos: p,
-                    yaw: heading + flip + rng.random_range(-0.04..0.04),
-                    speed: 0.0,
-                    parked: true,
-                });
-            }
-            a += gap;
+    // Vehicle slots: parked rows along the kerbs (placed first, nearest first, so that the rows stay dense),
+    // traffic in the lanes, maybe a parking lot.
+    let mut row_slots = Vec::new();
+    for (side, row) in [-1.0, 1.0].into_iter().zip(rows) {
+        if let Some(row) = row {
+            row_slots.extend(parked_row(rng, sc, &road, side, row, hw));
         }
     }
+    let dist = |s: &Slot| s.pos[0].hypot(s.pos[1]);
+    row_slots.sort_by(|a, b| dist(a).total_cmp(&dist(b)));
+    let mut slots = Vec::new();
     for lane in 0..lanes {
         let across = first_lane + (lane as f64 + 0.5) * lw;
         let forward = lane < forward_lanes;
@@ -158,6 +286,8 @@ pub fn generate(cfg: &SimConfig, rng: &mut ChaCha8Rng) -> World {
                 yaw,
                 speed,
                 parked: false,
+                model: None,
+                margin: 0.35,
             });
             a += rng.random_range(9.0..35.0);
         }
@@ -180,6 +310,8 @@ pub fn generate(cfg: &SimConfig, rng: &mut ChaCha8Rng) -> World {
                         yaw: heading + facing + rng.random_range(-0.08..0.08),
                         speed: 0.0,
                         parked: true,
+                        model: None,
+                        margin: 0.35,
                     });
                 }
                 a += rng.random_range(2.6..3.1);
@@ -188,21 +320,20 @@ pub fn generate(cfg: &SimConfig, rng: &mut ChaCha8Rng) -> World {
     }
     slots.shuffle(rng);
     let want_front = rng.random_range(0..=sc.max_front_vehicles);
+    // Half of the (shuffled) traffic and lot slots first, then the parked rows, then the other half, so that
+    // neither crowds the other out of the quotas.
     let (mut front, mut other) = (0, 0);
-    for slot in slots {
+    let later = slots.split_off(slots.len() / 2);
+    for slot in slots.into_iter().chain(row_slots).chain(later) {
         let is_front = in_front_band(slot.pos, sc.vehicle_range);
         if (is_front && front >= want_front) || (!is_front && other >= sc.max_other_vehicles) {
             continue;
         }
-        let u: f64 = rng.random();
-        let model = if u < sc.truck_fraction && !slot.parked {
-            objects::truck(rng)
-        } else if u < sc.truck_fraction + sc.van_fraction {
-            objects::van(rng)
-        } else {
-            objects::car(rng)
+        let model = match slot.model {
+            Some(m) => m,
+            None => vehicle(rng, sc, slot.parked),
         };
-        if placer.try_add(model, slot.pos, slot.yaw, slot.speed, 0.35) {
+        if placer.try_add(model, slot.pos, slot.yaw, slot.speed, slot.margin) {
             if is_front {
                 front += 1;
             } else {
@@ -242,41 +373,75 @@ pub fn generate(cfg: &SimConfig, rng: &mut ChaCha8Rng) -> World {
         placer.try_add(m, p, yaw, speed, 0.2);
     }
 
-    // Scenery: buildings or walls beyond the sidewalks, poles at the curb, trees between.
+    // Scenery within `scenery_range`: poles at the kerb, trees and bushes on the pavement, hedges at the kerb or
+    // the back of the pavement, fences behind it, buildings (with gaps) or walls at the facade distance.
+    let reach = sc.scenery_range;
+    let along = |rng: &mut ChaCha8Rng| rng.random_range(-0.75 * reach..0.95 * reach);
     for side in [-1.0, 1.0] {
-        let sidewalk = rng.random_range(2.5..5.0);
+        let sidewalk = draw(rng, sc.sidewalk_width).max(0.5);
+        let back = hw + sidewalk;
         let lot = lot_side == Some(side);
-        let setback = hw + sidewalk + if lot { 14.0 } else { 0.0 };
-        let build = rng.random_bool(sc.building_probability);
-        let mut a = rng.random_range(-90.0..-70.0);
-        while a < 120.0 {
-            let len = rng.random_range(10.0..40.0);
-            if build && rng.random_bool(0.8) {
-                let depth = rng.random_range(8.0..16.0);
-                let p = road.world(
-                    a + len / 2.0,
-                    side * (setback + rng.random_range(0.0..2.0) + depth / 2.0),
-                );
-                placer.try_add(objects::building(rng, len, depth), p, heading, 0.0, 0.0);
-            } else if rng.random_bool(0.4) {
-                let p = road.world(a + len / 2.0, side * (setback + 0.3));
-                placer.try_add(objects::building(rng, len, 0.3), p, heading, 0.0, 0.0);
-            }
-            a += len + rng.random_range(0.0..12.0);
-        }
-        let n_poles = rng.random_range(0..=sc.max_poles / 2);
-        for _ in 0..n_poles {
-            let p = road.world(rng.random_range(-60.0..90.0), side * (hw + 0.4));
+        let facade = draw(rng, sc.building_distance).max(back + 0.6) + if lot { 14.0 } else { 0.0 };
+        for _ in 0..rng.random_range(0..=sc.max_poles / 2) {
+            let p = road.world(along(rng), side * (hw + 0.4));
             placer.try_add(objects::pole(rng), p, heading, 0.0, 0.1);
         }
-        let n_veg = rng.random_range(0..=sc.max_vegetation / 2);
-        for _ in 0..n_veg {
+        for _ in 0..rng.random_range(0..=sc.max_vegetation / 2) {
             let p = road.world(
-                rng.random_range(-60.0..90.0),
+                along(rng),
                 side * (hw + rng.random_range(1.2..sidewalk.max(1.3))),
             );
             let m = objects::vegetation(rng);
             placer.try_add(m, p, rng.random_range(-PI..PI), 0.0, 0.0);
+        }
+        if coin(rng, sc.hedge_probability) {
+            let at_kerb = rng.random_bool(0.4);
+            let mut a = rng.random_range(-0.75 * reach..-0.5 * reach);
+            while a < 0.9 * reach {
+                let len = rng.random_range(3.0..12.0);
+                if rng.random_bool(0.7) {
+                    let m = objects::hedge(rng, len);
+                    let off = if at_kerb {
+                        hw + 0.3
+                    } else {
+                        back - m.size[1] - 0.1
+                    };
+                    let p = road.world(a + len / 2.0, side * (off + m.size[1] / 2.0));
+                    placer.try_add(m, p, heading, 0.0, 0.0);
+                }
+                a += len + rng.random_range(0.5..8.0);
+            }
+        }
+        if coin(rng, sc.fence_probability) {
+            let mut a = rng.random_range(-0.75 * reach..-0.5 * reach);
+            while a < 0.9 * reach {
+                let len = rng.random_range(4.0..20.0);
+                if rng.random_bool(0.75) {
+                    let p = road.world(a + len / 2.0, side * (back + 0.1));
+                    placer.try_add(objects::fence(rng, len), p, heading, 0.0, 0.0);
+                }
+                a += len + rng.random_range(0.0..6.0);
+            }
+        }
+        let build = coin(rng, sc.building_probability);
+        let mut a = rng.random_range(-reach..-0.8 * reach);
+        while a < reach {
+            let len = rng.random_range(10.0..40.0f64).min(reach + 5.0 - a);
+            if len < 4.0 {
+                break;
+            }
+            if build && rng.random_bool(0.8) {
+                let depth = rng.random_range(8.0..16.0);
+                let p = road.world(
+                    a + len / 2.0,
+                    side * (facade + rng.random_range(0.0..3.0) + depth / 2.0),
+                );
+                placer.try_add(objects::building(rng, len, depth), p, heading, 0.0, 0.0);
+            } else if rng.random_bool(0.4) {
+                let p = road.world(a + len / 2.0, side * (back + 0.3));
+                placer.try_add(objects::building(rng, len, 0.3), p, heading, 0.0, 0.0);
+            }
+            a += len + rng.random_range(0.0..15.0);
         }
     }
     // Gentle turns for some moving vehicles, for the tracker.
@@ -288,5 +453,130 @@ pub fn generate(cfg: &SimConfig, rng: &mut ChaCha8Rng) -> World {
     World {
         ground,
         actors: placer.actors,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    fn straight_road(hw: f64) -> Road {
+        Road {
+            origin: [0.0, 3.0],
+            dir: [0.1f64.cos(), 0.1f64.sin()],
+            half_width: hw,
+            lane_width: 3.5,
+        }
+    }
+
+    fn slot_box(s: &Slot, grow: f64) -> Box3 {
+        let [l, w, h] = s.model.as_ref().expect("rows carry their models").size;
+        let c = nalgebra::Vector3::new(s.pos[0], s.pos[1], 0.0);
+        Box3::new(c, l + 2.0 * grow, w + 2.0 * grow, h, s.yaw)
+    }
+
+    #[test]
+    fn parked_rows_are_dense_and_their_cars_do_not_overlap() {
+        let mut sc = SceneConfig {
+            parked_occupancy: [1.0, 1.0],
+            double_parked_probability: 0.0,
+            ..SceneConfig::default()
+        };
+        let road = straight_road(7.0);
+        for seed in 0..20 {
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            let row = if seed % 2 == 0 {
+                Row::Parallel
+            } else {
+                Row::Angled(0.7 + 0.04 * seed as f64)
+            };
+            let side = if seed % 4 < 2 { 1.0 } else { -1.0 };
+            let slots = parked_row(&mut rng, &sc, &road, side, row, 7.0);
+            assert!(slots.len() > 15, "seed {seed}: {} cars", slots.len());
+            for (i, a) in slots.iter().enumerate() {
+                // Inside the parking lane, on its side of the road.
+                let (_, across) = road.local(a.pos[0], a.pos[1]);
+                assert!(across * side > 7.0 - row.lane_width() && across * side < 7.0);
+                for b in &slots[i + 1..] {
+                    // Even grown by their clearances the boxes stay apart, so the placer keeps every car.
+                    let (ba, bb) = (slot_box(a, a.margin), slot_box(b, b.margin));
+                    assert!(
+                        bev_intersection_area(&ba, &bb) == 0.0,
+                        "seed {seed} car {i}"
+                    );
+                }
+            }
+            if row == Row::Parallel {
+                for pair in slots.windows(2) {
+                    let (a0, _) = road.local(pair[0].pos[0], pair[0].pos[1]);
+                    let (a1, _) = road.local(pair[1].pos[0], pair[1].pos[1]);
+                    let half = |s: &Slot| s.model.as_ref().unwrap().size[0] / 2.0;
+                    let gap = a1 - a0 - half(&pair[0]) - half(&pair[1]);
+                    assert!((0.49..=1.51).contains(&gap), "seed {seed}: gap {gap}");
+                }
+            }
+        }
+        // Double parking puts a second car beside a parked one.
+        sc.double_parked_probability = 1.0;
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let slots = parked_row(&mut rng, &sc, &road, -1.0, Row::Parallel, 7.0);
+        let doubled = slots.iter().filter(|s| s.margin > 0.15).count();
+        assert!(doubled * 2 == slots.len(), "{doubled} of {}", slots.len());
+    }
+
+    #[test]
+    fn generated_streets_are_deterministic_with_rows_kerbs_and_near_scenery() {
+        let cfg = SimConfig::default();
+        let sc = &cfg.scene;
+        let world = |seed| generate(&cfg, &mut ChaCha8Rng::seed_from_u64(seed));
+        assert_eq!(world(9), world(9));
+        assert_ne!(world(9), world(10));
+        let (mut lined, mut hedges, mut fences, mut scenery, mut near) = (0, 0, 0, 0, 0);
+        for seed in 0..40 {
+            let w = world(seed);
+            for k in w.ground.kerb {
+                assert!(k == 0.0 || (sc.kerb_height[0]..=sc.kerb_height[1]).contains(&k));
+            }
+            let road = w.ground.road;
+            // A side with at least six parked cars within 40 m, nose to tail.
+            for side in [-1.0, 1.0] {
+                let parked = w
+                    .actors
+                    .iter()
+                    .filter(|a| a.model.kind.is_some() && a.speed == 0.0)
+                    .filter(|a| {
+                        let (along, across) = road.local(a.pos[0], a.pos[1]);
+                        along.abs() < 40.0 && across * side > road.half_width - 2.6
+                    })
+                    .count();
+                lined += usize::from(parked >= 6);
+            }
+            for a in w.actors.iter().filter(|a| a.model.kind.is_none()) {
+                scenery += 1;
+                near += usize::from(a.pos[0].hypot(a.pos[1]) <= sc.scenery_range);
+                assert!(a.pos[0].hypot(a.pos[1]) < 1.5 * sc.scenery_range);
+                let ellipsoids = a
+                    .model
+                    .parts
+                    .iter()
+                    .filter(|p| matches!(p.shape, crate::shape::Shape::Ellipsoid { .. }))
+                    .count();
+                hedges += usize::from(ellipsoids == a.model.parts.len() && ellipsoids > 4);
+                fences += usize::from(a.model.size[1] < 0.11 && a.model.parts.len() > 2);
+            }
+        }
+        assert!(
+            lined >= 20,
+            "{lined} of 80 street sides lined with parked cars"
+        );
+        assert!(
+            hedges >= 20 && fences >= 20,
+            "{hedges} hedges, {fences} fences"
+        );
+        assert!(
+            near as f64 >= 0.9 * scenery as f64,
+            "{near} of {scenery} within range"
+        );
     }
 }
