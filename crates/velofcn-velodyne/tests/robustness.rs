@@ -119,12 +119,10 @@ fn a_calibration_of_another_model_is_an_error() {
     ] {
         let c = calib(calib_name);
         let mut src = PcapSource::open(data(&format!("pcap/{pcap}")), &c, Pace::Max).unwrap();
-        let e = loop {
-            match src.next_scan() {
-                Ok(Some(_)) => panic!("{pcap} with {calib_name}: a scan"),
-                Ok(None) => panic!("{pcap} with {calib_name}: no error"),
-                Err(e) => break e,
-            }
+        // the error comes before any scan
+        let e = match src.next_scan() {
+            Ok(s) => panic!("{pcap} with {calib_name}: {s:?}, no error"),
+            Err(e) => e,
         };
         assert!(e.to_string().starts_with(message), "{e}");
         let s = src.stats();
