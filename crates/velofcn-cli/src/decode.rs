@@ -185,10 +185,11 @@ fn pump<S: ScanSource>(
     bar.finish();
     let s = source.stats();
     eprintln!(
-        "{written} scans written to {}; {} data packets, {} position packets, {} points; skipped: {} truncated, {} foreign, {} bad header, {} unsupported model, {} calibration mismatch",
+        "{written} scans written to {}; {} data packets, {} position packets ({} with GPS NMEA), {} points; skipped: {} truncated, {} foreign, {} bad header, {} unsupported model, {} calibration mismatch",
         args.out.display(),
         s.data_packets,
         s.position_packets,
+        s.nmea_sentences,
         s.points,
         s.truncated,
         s.foreign,

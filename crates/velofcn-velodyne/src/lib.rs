@@ -35,7 +35,7 @@ pub mod source;
 pub use calib::{Calibration, LaserCorrection};
 pub use decode::{Decoder, DecoderConfig, Interpolation};
 pub use error::{Error, Result};
-pub use packet::{Model, PacketError, PacketInfo, ReturnMode};
+pub use packet::{Model, PacketError, PacketInfo, PositionPacket, ReturnMode};
 pub use scan::{Point, Scan, ScanAssembler, returns};
 pub use source::{
     DATA_PORT, MISMATCH_LIMIT, Pace, PcapSource, ScanBuilder, ScanSource, Stats, UdpSource,

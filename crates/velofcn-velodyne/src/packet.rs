@@ -11,6 +11,10 @@ use std::fmt;
 pub const PACKET_SIZE: usize = 1206;
 /// Size of a position (GPS/NMEA) packet's UDP payload.
 pub const POSITION_PACKET_SIZE: usize = 512;
+/// Byte offset of a position packet's timestamp (u32, microseconds past the hour).
+pub const POSITION_TIMESTAMP_OFFSET: usize = 198;
+/// Byte offset of a position packet's NMEA sentence (`$GPRMC,...`; all zeros without a GPS receiver).
+pub const NMEA_OFFSET: usize = 206;
 /// Blocks per packet.
 pub const BLOCKS: usize = 12;
 /// Bytes per block.
@@ -171,6 +175,44 @@ pub struct PacketInfo {
     pub toh_us: u32,
 }
 
+/// A position packet (512 bytes, port 8308): the sensor's clock, and the GPS receiver's NMEA sentence when one is
+/// connected. A sensor without GPS sends them too, with the sentence all zeros.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct PositionPacket<'a> {
+    /// Microseconds past the hour (bytes 198..202).
+    pub toh_us: u32,
+    /// PPS status (byte 202): 0 none, 1 synchronizing, 2 locked, 3 error.
+    pub pps_status: u8,
+    /// The NMEA sentence (from byte 206 to its first NUL, line end trimmed), `None` when absent (all zeros) or
+    /// not ASCII text.
+    pub nmea: Option<&'a str>,
+}
+
+/// Reads a position packet: any 512-byte payload is one, with or without its NMEA sentence.
+pub fn position(payload: &[u8]) -> Option<PositionPacket<'_>> {
+    if payload.len() != POSITION_PACKET_SIZE {
+        return None;
+    }
+    let at = POSITION_TIMESTAMP_OFFSET;
+    let toh_us = u32::from_le_bytes([
+        payload[at],
+        payload[at + 1],
+        payload[at + 2],
+        payload[at + 3],
+    ]);
+    let text = &payload[NMEA_OFFSET..];
+    let end = text.iter().position(|&b| b == 0).unwrap_or(text.len());
+    let nmea = std::str::from_utf8(&text[..end])
+        .ok()
+        .map(str::trim_end)
+        .filter(|s| !s.is_empty() && s.is_ascii());
+    Some(PositionPacket {
+        toh_us,
+        pps_status: payload[at + 4],
+        nmea,
+    })
+}
+
 /// Reads a little-endian u16 at `at`; the caller guarantees `at + 2 <= b.len()`.
 #[inline(always)]
 pub(crate) fn u16_at(b: &[u8], at: usize) -> u16 {
@@ -294,6 +336,31 @@ mod tests {
         // whatever the status value byte, even a product id
         let i = inspect(&packet(0x22, b'M', Some(2)), ReturnMode::Strongest, 64).unwrap();
         assert_eq!(i.model, Model::Hdl64e);
+    }
+
+    #[test]
+    fn position_packets_with_and_without_nmea() {
+        let mut p = vec![0u8; POSITION_PACKET_SIZE];
+        p[198..202].copy_from_slice(&1_234_567u32.to_le_bytes());
+        p[202] = 2;
+        // no GPS: the sentence is all zeros, the timestamp is still there
+        assert_eq!(
+            position(&p),
+            Some(PositionPacket {
+                toh_us: 1_234_567,
+                pps_status: 2,
+                nmea: None
+            })
+        );
+        let s =
+            b"$GPRMC,081802.00,A,3649.7478558,N,00224.4542928,W,0.034,212.5,210116,0.0,E,A*2B\r\n";
+        p[206..206 + s.len()].copy_from_slice(s);
+        let got = position(&p).unwrap();
+        assert_eq!(got.toh_us, 1_234_567);
+        assert!(
+            got.nmea.unwrap().starts_with("$GPRMC,081802.00") && got.nmea.unwrap().ends_with("*2B")
+        );
+        assert_eq!(position(&p[..511]), None);
     }
 
     #[test]

@@ -2,7 +2,7 @@
 
 mod common;
 use common::*;
-use velofcn_velodyne::{DecoderConfig, Interpolation, Model, ReturnMode, ScanBuilder};
+use velofcn_velodyne::{DecoderConfig, Interpolation, Model, ReturnMode, ScanBuilder, ScanSource};
 
 #[test]
 fn every_capture_decodes() {
@@ -264,4 +264,76 @@ fn nebula_vlp32_cloud() {
     }
     let (d, _) = match_nearest(&exp, &manual, 0.05);
     assert!(d.iter().filter(|&&x| x <= 0.01).count() < exp.len());
+}
+
+/// A sensor without GPS still sends position packets (554-byte frames, 512-byte payloads on port 8308), with the
+/// NMEA sentence all zeros but the timestamp at byte 198 set: made here from the GPS capture's own position
+/// packets with their sentence zeroed, they are counted as position packets, never as truncated, and keep their
+/// timestamp.
+#[test]
+fn position_packets_without_gps_are_position_packets() {
+    let (_, gps) = decode_all(
+        "mrpt_sample_velodyne_vlp16_gps.pcap",
+        "rosdrivers_VLP16db.yaml",
+        DecoderConfig::default(),
+    );
+    assert_eq!(
+        (gps.position_packets, gps.nmea_sentences, gps.skipped()),
+        (57, 57, 0)
+    );
+    // the capture with every position packet's NMEA field zeroed (records of 554 bytes: 42 of headers)
+    let mut bytes = std::fs::read(data("pcap/mrpt_sample_velodyne_vlp16_gps.pcap")).unwrap();
+    let mut at = 24;
+    let mut zeroed = Vec::new();
+    while at + 16 <= bytes.len() {
+        let incl = u32::from_le_bytes(bytes[at + 8..at + 12].try_into().unwrap()) as usize;
+        let payload = at + 16 + 42;
+        if incl == 554 {
+            let toh = u32::from_le_bytes(bytes[payload + 198..payload + 202].try_into().unwrap());
+            assert_ne!(toh, 0);
+            assert_eq!(&bytes[payload + 206..payload + 212], b"$GPRMC");
+            bytes[payload + 206..payload + 512].fill(0);
+            zeroed.push(toh);
+        }
+        at += 16 + incl;
+    }
+    assert_eq!(zeroed.len(), 57);
+    let path =
+        std::env::temp_dir().join(format!("velofcn_vlp16_no_gps_{}.pcap", std::process::id()));
+    std::fs::write(&path, &bytes).unwrap();
+    let c = calib("rosdrivers_VLP16db.yaml");
+    let mut src =
+        velofcn_velodyne::PcapSource::open(&path, &c, velofcn_velodyne::Pace::Max).unwrap();
+    let mut scans = 0;
+    while src.next_scan().unwrap().is_some() {
+        scans += 1;
+    }
+    let s = src.stats();
+    std::fs::remove_file(&path).ok();
+    assert_eq!(scans, 5);
+    assert_eq!(
+        (
+            s.data_packets,
+            s.position_packets,
+            s.nmea_sentences,
+            s.truncated,
+            s.skipped()
+        ),
+        (293, 57, 0, 0, 0)
+    );
+    let last = src.builder().last_position().unwrap();
+    assert_eq!((last.toh_us, last.nmea), (*zeroed.last().unwrap(), None));
+    // fed one by one, each keeps its timestamp
+    let mut b = ScanBuilder::new(&c, DecoderConfig::default());
+    let mut seen = Vec::new();
+    for (mut p, t) in payloads("mrpt_sample_velodyne_vlp16_gps.pcap") {
+        if p.len() == 512 {
+            p[206..].fill(0);
+        }
+        b.feed(&p, t);
+        if p.len() == 512 {
+            seen.push(b.last_position().unwrap().toh_us);
+        }
+    }
+    assert_eq!(seen, zeroed);
 }

@@ -9,7 +9,7 @@ pub use udp::UdpSource;
 use crate::calib::Calibration;
 use crate::decode::{Decoder, DecoderConfig};
 use crate::error::{Error, Result};
-use crate::packet::{POSITION_PACKET_SIZE, PacketError};
+use crate::packet::{self, POSITION_PACKET_SIZE, PacketError, PositionPacket};
 use crate::scan::{Scan, ScanAssembler};
 
 /// Default UDP port of data packets.
@@ -38,8 +38,10 @@ pub struct Stats {
     pub frames: u64,
     /// Data packets decoded.
     pub data_packets: u64,
-    /// Position (GPS) packets seen and set aside.
+    /// Position packets seen and set aside (512 bytes, with or without a GPS NMEA sentence).
     pub position_packets: u64,
+    /// Of those, the ones that carried an NMEA sentence (a GPS receiver is connected).
+    pub nmea_sentences: u64,
     /// Points produced.
     pub points: u64,
     /// Scans produced.
@@ -106,6 +108,8 @@ pub struct ScanBuilder {
     pub last_error: Option<PacketError>,
     /// Calibration mismatches since the last decoded data packet.
     mismatch_run: u32,
+    /// The last position packet's bytes (a fixed buffer: feeding allocates nothing).
+    position: Option<[u8; POSITION_PACKET_SIZE]>,
 }
 
 impl ScanBuilder {
@@ -117,6 +121,7 @@ impl ScanBuilder {
             stats: Stats::default(),
             last_error: None,
             mismatch_run: 0,
+            position: None,
         }
     }
 
@@ -124,8 +129,12 @@ impl ScanBuilder {
     /// set aside; bad packets are counted by reason. Returns whether it was a decoded data packet.
     pub fn feed(&mut self, payload: &[u8], host_ns: u64) -> bool {
         self.stats.frames += 1;
-        if payload.len() == POSITION_PACKET_SIZE {
+        if let Some(p) = packet::position(payload) {
             self.stats.position_packets += 1;
+            self.stats.nmea_sentences += u64::from(p.nmea.is_some());
+            let mut bytes = [0u8; POSITION_PACKET_SIZE];
+            bytes.copy_from_slice(payload);
+            self.position = Some(bytes);
             return false;
         }
         let info = match self.decoder.inspect(payload) {
@@ -153,6 +162,11 @@ impl ScanBuilder {
         self.stats.points += n;
         self.stats.data_packets += 1;
         true
+    }
+
+    /// The last position packet fed: its timestamp, PPS status and NMEA sentence (if any).
+    pub fn last_position(&self) -> Option<PositionPacket<'_>> {
+        self.position.as_ref().and_then(|b| packet::position(b))
     }
 
     /// The error of a stream whose packets do not match the calibration: `Some` once [`MISMATCH_LIMIT`] data
