@@ -1,5 +1,5 @@
-//! Bench binary: scans per second on one core (ray casting alone, and whole frames with scene generation and
-//! labels), then the realism statistics (points per car by distance against the real KITTI table, reflectance).
+//! Bench binary: scans per second on one core (ray casting alone, with the ideal and the calibrated HDL-64E S2
+//! sensor, and whole frames with scene generation and labels), then the realism statistics (points per car by distance against the real KITTI table, reflectance).
 //!
 //! `cargo bench -p velofcn-sim --bench scan -- [frames]`
 
@@ -9,7 +9,7 @@ use std::time::Instant;
 use velofcn_sim::realism::{
     DISTANCE_BINS, REAL_MEDIAN_POINTS, car_point_counts, intensity_summary, table,
 };
-use velofcn_sim::{Caster, Scene, SimConfig, SimFrame, Simulator};
+use velofcn_sim::{Caster, Scene, SensorConfig, SimConfig, SimFrame, Simulator};
 
 fn median(v: &mut [f64]) -> f64 {
     v.sort_by(f64::total_cmp);
@@ -36,32 +36,38 @@ fn main() {
         world.scene_at(0.0, &mut scene);
         scenes.push(scene);
     }
-    let mut caster = Caster::new(&cfg.sensor);
-    let mut points = Vec::new();
-    let mut rng = ChaCha8Rng::seed_from_u64(1);
-    for s in scenes.iter().take(3) {
-        points.clear();
-        caster.cast(s, &mut rng, &mut points);
-    }
-    let mut cast_ms = Vec::new();
-    let mut prims = 0;
-    for _ in 0..3 {
-        for s in &scenes {
+    // The ideal sensor (the default) and the calibrated HDL-64E S2 (per-laser rays).
+    for (name, sensor) in [
+        ("ideal", cfg.sensor.clone()),
+        ("calibrated HDL-64E S2", SensorConfig::hdl64e_s2()),
+    ] {
+        let mut caster = Caster::new(&sensor);
+        let mut points = Vec::new();
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        for s in scenes.iter().take(3) {
             points.clear();
-            let t = Instant::now();
             caster.cast(s, &mut rng, &mut points);
-            cast_ms.push(t.elapsed().as_secs_f64() * 1e3);
-            prims += s.prims.len();
         }
+        let mut cast_ms = Vec::new();
+        let mut prims = 0;
+        for _ in 0..3 {
+            for s in &scenes {
+                points.clear();
+                let t = Instant::now();
+                caster.cast(s, &mut rng, &mut points);
+                cast_ms.push(t.elapsed().as_secs_f64() * 1e3);
+                prims += s.prims.len();
+            }
+        }
+        let cast_med = median(&mut cast_ms);
+        println!(
+            "ray casting, {name}: median {cast_med:.2} ms/scan = {:.1} scans/s ({} lasers x {} firings, mean {:.0} primitives)",
+            1e3 / cast_med,
+            sensor.laser_geometry().len(),
+            sensor.firings_per_turn,
+            prims as f64 / cast_ms.len() as f64
+        );
     }
-    let cast_med = median(&mut cast_ms);
-    println!(
-        "ray casting: median {cast_med:.2} ms/scan = {:.1} scans/s ({} lasers x {} firings, mean {:.0} primitives)",
-        1e3 / cast_med,
-        cfg.sensor.elevations_deg.len(),
-        cfg.sensor.firings_per_turn,
-        prims as f64 / cast_ms.len() as f64
-    );
 
     // Whole frames: scene generation + casting + labels.
     let mut frame = SimFrame::default();

@@ -2,6 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::lasers::{HDL64E_S2_LASERS, LaserGeometry, ideal_lasers};
 use crate::shape::{Shape, vertical_hit};
 
 /// Per-laser elevations of a real HDL-64E S2 unit, degrees, ascending (from the sensor facts sheet).
@@ -49,6 +50,11 @@ pub struct SensorConfig {
     /// The ego vehicle's body under the sensor, which blocks the rays that meet it (no return: the real scans'
     /// empty band at the bottom of the point map). `None`: nothing blocks.
     pub ego_body: Option<EgoBody>,
+    /// Per-laser geometry: each laser's azimuth and elevation corrections, the offset of its origin and its
+    /// distance bias ([`crate::lasers`]; [`SensorConfig::hdl64e_s2`] gives a real unit's). `None` (the
+    /// default): an ideal sensor, one laser at each of `elevations_deg`, all from the origin. When given, it
+    /// alone sets the lasers and `elevations_deg` is not used.
+    pub lasers: Option<Vec<LaserGeometry>>,
 }
 
 /// An axis-aligned box in the sensor frame (x forward, y left, z up, metres; the sensor at the origin), the part
@@ -99,6 +105,17 @@ impl EgoBody {
             .and_then(|s| vertical_hit(&s, shape.z_range(), dir[2] / h, dir[2] / n, h / n))
             .is_some()
     }
+
+    /// Whether the ray from `origin` (sensor frame) along `dir` meets the body: [`EgoBody::blocks`] of the box
+    /// seen from `origin`.
+    pub fn blocks_from(&self, origin: [f64; 3], dir: [f64; 3]) -> bool {
+        let shift = |p: [f64; 3]| [p[0] - origin[0], p[1] - origin[1], p[2] - origin[2]];
+        EgoBody {
+            min: shift(self.min),
+            max: shift(self.max),
+        }
+        .blocks(dir)
+    }
 }
 
 impl Default for SensorConfig {
@@ -113,6 +130,30 @@ impl Default for SensorConfig {
             detect_range: 210.0,
             signal_noise: 0.35,
             ego_body: Some(EgoBody::KITTI),
+            lasers: None,
+        }
+    }
+}
+
+impl SensorConfig {
+    /// The default sensor with the calibrated lasers of a real HDL-64E S2 ([`HDL64E_S2_LASERS`]: per-laser
+    /// azimuth and elevation corrections, origin offsets, distance biases); `elevations_deg` holds their
+    /// elevations, ascending, for readers that want the rows.
+    pub fn hdl64e_s2() -> Self {
+        let mut elevations_deg: Vec<f64> = HDL64E_S2_LASERS.iter().map(|l| l.vert_deg).collect();
+        elevations_deg.sort_by(f64::total_cmp);
+        Self {
+            elevations_deg,
+            lasers: Some(HDL64E_S2_LASERS.to_vec()),
+            ..Self::default()
+        }
+    }
+
+    /// The lasers the caster fires: `lasers`, or for an ideal sensor [`ideal_lasers`] of `elevations_deg`.
+    pub fn laser_geometry(&self) -> Vec<LaserGeometry> {
+        match &self.lasers {
+            Some(l) => l.clone(),
+            None => ideal_lasers(&self.elevations_deg),
         }
     }
 }

@@ -29,6 +29,7 @@ pub mod config;
 mod error;
 pub mod ground;
 pub mod labels;
+pub mod lasers;
 pub mod objects;
 pub mod raycast;
 pub mod realism;

@@ -1,12 +1,30 @@
-//! The scan: 64 lasers x one turn of firings cast against a [`Scene`], nearest hit per ray.
+//! The scan: each laser x one turn of firings cast against a [`Scene`], nearest hit per ray.
 //!
-//! Acceleration: each primitive's bounding circle gives an azimuth interval and, from its z range, a range of
-//! lasers; primitives are binned into 1-degree azimuth sectors once per scan. A column (one firing of all lasers)
-//! then visits only the primitives of its sector whose interval contains it, and for each only the lasers that can
-//! reach it. Vertical-axis shapes are split into a per-column 2D slab test and a per-laser interval test (see
-//! [`crate::shape`]). Nothing is allocated per ray; the buffers grow during the first scans and are reused.
+//! Each laser's ray is its own ([`crate::lasers`]): at column azimuth `a` laser `l` points at `a + rot_l` from
+//! its own origin `O_l`, and a return at range `r` along it is the point `O_l + r D_l`. An ideal sensor (no
+//! corrections, [`SensorConfig::lasers`] `None`) is the special case where all rays of a column share the
+//! origin and the azimuth.
+//!
+//! Firing order: a turn starts behind the sensor and goes round clockwise seen from above, as the head turns
+//! (Velodyne azimuth increasing, the simulator's counter-clockwise azimuth decreasing: column `n - 1` first,
+//! column 0 last). Within a firing the lasers fire by laser id: the upper block (ids 0-31), then the lower
+//! block (ids 32-63), the order in which a packet carries and the decoder returns them. Points are appended in
+//! that order. The scene is frozen for the turn (no motion within a turn), so the order sets no timing.
+//!
+//! Acceleration: each primitive's bounding circle (widened by the largest horizontal origin offset) gives an
+//! azimuth interval and, from its z range (widened by the origins' heights), a range of lasers by elevation;
+//! primitives are binned into 1-degree azimuth sectors once per scan by the interval of column azimuths whose
+//! rays can reach them (widened by the lasers' rotational corrections). A column then visits only the
+//! primitives of its sector whose interval contains it, and for each only the lasers that can reach it. Ideal
+//! sensors split vertical-axis shapes into one 2D slab test per column and a per-laser interval test (see
+//! [`crate::shape`]); calibrated ones do the 2D test per laser ray, with the shape seen from the ray's origin.
+//! Nothing is allocated per ray; the buffers grow during the first scans and are reused.
 
 use crate::config::SensorConfig;
+use crate::lasers::shifted_ground;
+use crate::lasers::{
+    DISTANCE_UNIT_M, column_encoder_azimuth, encoder_to_azimuth, ray_from, shifted,
+};
 use crate::scene::{NO_OWNER, Scene};
 use crate::shape::{Hit, Material, Shape, Surface, vertical_hit};
 use rand::Rng;
@@ -34,18 +52,49 @@ pub struct RayStats {
     pub points: u32,
 }
 
+/// Where one returned point came from: its firing and laser, and its range along the laser's ray.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RayReturn {
+    /// Column (firing) index, 0..firings_per_turn; its encoder azimuth is [`Caster::encoder_azimuth`].
+    pub column: u32,
+    /// Laser id.
+    pub laser: u8,
+    /// Range from the laser's origin, metres (noise included): what the sensor measures before its distance
+    /// bias, the point being `origin + range * direction`.
+    pub range: f64,
+}
+
 #[derive(Debug, Clone, Copy)]
 struct Laser {
+    id: u8,
     sin: f64,
     cos: f64,
     tan: f64,
     elev: f64,
+    /// Rotational correction (radians, counter-clockwise), its cosine and sine, and its offset from the
+    /// middle of all lasers' corrections.
+    rot_cs: [f64; 2],
+    drot: f64,
+    vo: f64,
+    ho: f64,
+    min_range: f64,
+}
+
+/// One laser's ray in the current column.
+#[derive(Debug, Clone, Copy, Default)]
+struct Ray {
+    o: [f64; 3],
+    u: [f64; 2],
 }
 
 #[derive(Debug, Clone, Copy)]
 struct Cull {
+    /// Interval of column azimuths whose rays may reach the primitive (centre, half width).
     az: f64,
     half: f64,
+    /// Half width of a single laser's azimuth interval around the primitive's own azimuth.
+    lhalf: f64,
+    /// Range of lasers (positions in elevation order).
     lo: usize,
     hi: usize,
 }
@@ -75,8 +124,20 @@ const EMPTY: Best = Best {
 #[derive(Debug, Clone)]
 pub struct Caster {
     cfg: SensorConfig,
+    /// Lasers in firing order (by id).
     lasers: Vec<Laser>,
+    /// Laser indices by ascending elevation.
+    by_elev: Vec<u8>,
+    /// All rays of a column share the origin and azimuth (an ideal sensor).
+    coaxial: bool,
+    /// Middle of the rotational corrections, their half spread; largest horizontal origin offset; lowest and
+    /// highest origin.
+    rot_mid: f64,
+    rot_half: f64,
+    reach: f64,
+    oz: [f64; 2],
     cols: Vec<[f64; 3]>,
+    rays: Vec<Ray>,
     culls: Vec<Cull>,
     sectors: Vec<Vec<u32>>,
     global: Vec<u32>,
@@ -88,36 +149,105 @@ pub struct Caster {
     ego: Vec<u64>,
 }
 
+#[inline]
+fn wrap(d: f64) -> f64 {
+    if d > PI {
+        d - TAU
+    } else if d < -PI {
+        d + TAU
+    } else {
+        d
+    }
+}
+
+#[inline]
+fn to_sector(a: f64) -> usize {
+    (((a + PI) / TAU * SECTORS as f64).floor() as i64).rem_euclid(SECTORS as i64) as usize
+}
+
 impl Caster {
-    /// A caster for `cfg`; the caller has validated it (at most 64 ascending elevations, firings > 0).
+    /// A caster for `cfg`; the caller has validated it (at most 64 lasers, firings > 0). The lasers are
+    /// [`SensorConfig::laser_geometry`]. Columns are centred at `-180 + (c + 0.5) * 360 / n` degrees; with a
+    /// per-laser geometry ([`SensorConfig::lasers`]) they are rounded to the encoder's 0.01 degree
+    /// ([`Caster::encoder_azimuth`]), so that a packet carries a firing's azimuth exactly.
     pub fn new(cfg: &SensorConfig) -> Self {
-        let lasers: Vec<Laser> = cfg
-            .elevations_deg
+        let mut geometry = cfg.laser_geometry();
+        geometry.sort_by_key(|l| l.id);
+        let rots: Vec<f64> = geometry.iter().map(|g| g.rot_deg.to_radians()).collect();
+        let (lo, hi) = rots
             .iter()
-            .map(|d| {
-                let e = d.to_radians();
+            .fold((0.0f64, 0.0f64), |(a, b), &r| (a.min(r), b.max(r)));
+        let rot_mid = (lo + hi) / 2.0;
+        let lasers: Vec<Laser> = geometry
+            .iter()
+            .zip(&rots)
+            .map(|(g, &rot)| {
+                let e = g.vert_deg.to_radians();
                 Laser {
+                    id: g.id,
                     sin: e.sin(),
                     cos: e.cos(),
                     tan: e.tan(),
                     elev: e,
+                    rot_cs: [rot.cos(), rot.sin()],
+                    drot: rot - rot_mid,
+                    vo: g.vert_offset_m,
+                    ho: g.horiz_offset_m,
+                    // The raw count must be at least one unit.
+                    min_range: MIN_RANGE.max(g.dist_correction_m + DISTANCE_UNIT_M),
                 }
             })
             .collect();
+        let mut by_elev: Vec<u8> = (0..lasers.len() as u8).collect();
+        by_elev.sort_by(|&a, &b| lasers[a as usize].elev.total_cmp(&lasers[b as usize].elev));
+        let coaxial = geometry
+            .iter()
+            .all(|g| g.rot_deg == 0.0 && g.vert_offset_m == 0.0 && g.horiz_offset_m == 0.0);
+        let (mut reach, mut oz) = (0.0f64, [0.0f64, 0.0f64]);
+        for la in &lasers {
+            let (o, _) = ray_from(la.vo, la.ho, [1.0, 0.0], la.sin, la.cos);
+            reach = reach.max(o[0].hypot(o[1]));
+            oz = [oz[0].min(o[2]), oz[1].max(o[2])];
+        }
         let n = cfg.firings_per_turn.max(1);
         let cols: Vec<[f64; 3]> = (0..n)
             .map(|c| {
-                let a = -PI + (c as f64 + 0.5) * TAU / n as f64;
+                let a = if cfg.lasers.is_some() {
+                    encoder_to_azimuth(column_encoder_azimuth(c, n))
+                } else {
+                    -PI + (c as f64 + 0.5) * TAU / n as f64
+                };
                 [a.cos(), a.sin(), a]
             })
             .collect();
-        let ego = cols
-            .iter()
-            .map(|&[ux, uy, _]| {
+        let mut caster = Self {
+            cfg: cfg.clone(),
+            best: vec![EMPTY; lasers.len()],
+            rays: vec![Ray::default(); lasers.len()],
+            lasers,
+            by_elev,
+            coaxial,
+            rot_mid,
+            rot_half: (hi - lo) / 2.0,
+            reach,
+            oz,
+            cols,
+            ego: Vec::new(),
+            culls: Vec::new(),
+            sectors: vec![Vec::new(); SECTORS],
+            global: Vec::new(),
+            masks: Vec::new(),
+            touched: Vec::new(),
+            stats: Vec::new(),
+        };
+        caster.ego = (0..n)
+            .map(|c| {
                 let mut bits = 0u64;
-                if let Some(body) = &cfg.ego_body {
-                    for (l, la) in lasers.iter().enumerate() {
-                        if body.blocks([la.cos * ux, la.cos * uy, la.sin]) {
+                if let Some(body) = caster.cfg.ego_body {
+                    caster.column_rays(c);
+                    for (l, (la, r)) in caster.lasers.iter().zip(&caster.rays).enumerate() {
+                        let d = [la.cos * r.u[0], la.cos * r.u[1], la.sin];
+                        if body.blocks_from(r.o, d) {
                             bits |= 1 << l;
                         }
                     }
@@ -125,19 +255,7 @@ impl Caster {
                 bits
             })
             .collect();
-        Self {
-            cfg: cfg.clone(),
-            lasers,
-            cols,
-            ego,
-            culls: Vec::new(),
-            sectors: vec![Vec::new(); SECTORS],
-            global: Vec::new(),
-            best: vec![EMPTY; cfg.elevations_deg.len()],
-            masks: Vec::new(),
-            touched: Vec::new(),
-            stats: Vec::new(),
-        }
+        caster
     }
 
     /// Per-object ray counts of the last scan, indexed like [`Scene::objects`].
@@ -145,38 +263,62 @@ impl Caster {
         &self.stats
     }
 
-    /// Casts one full turn, appending `(x, y, z, reflectance)` points to `out` column by column (azimuth from
-    /// -180 degrees, counter-clockwise), lasers from the lowest within a column.
+    /// The encoder azimuth of column `c` in the packet's 0.01-degree units (Velodyne's, clockwise): exact with a
+    /// per-laser geometry, the column's azimuth rounded to the unit for an ideal sensor.
+    pub fn encoder_azimuth(&self, c: usize) -> u16 {
+        column_encoder_azimuth(c, self.cols.len())
+    }
+
+    /// Casts one full turn, appending `(x, y, z, reflectance)` points to `out` in firing order (module doc).
     pub fn cast(&mut self, scene: &Scene, rng: &mut ChaCha8Rng, out: &mut Vec<[f32; 4]>) {
+        self.cast_traced(scene, rng, out, None);
+    }
+
+    /// [`Caster::cast`], also appending to `trace` (when given) where each point came from, one entry per point
+    /// in the same order.
+    pub fn cast_traced(
+        &mut self,
+        scene: &Scene,
+        rng: &mut ChaCha8Rng,
+        out: &mut Vec<[f32; 4]>,
+        mut trace: Option<&mut Vec<RayReturn>>,
+    ) {
         self.bin(scene);
         self.stats.clear();
         self.stats.resize(scene.objects.len(), RayStats::default());
         self.masks.clear();
         self.masks.resize(scene.objects.len(), 0);
-        let ncols = self.cols.len();
-        for c in 0..ncols {
-            let [ux, uy, az] = self.cols[c];
-            self.ground_column(scene, [ux, uy]);
-            let sector = c * SECTORS / ncols;
-            for k in 0..self.global.len() + self.sectors[sector].len() {
-                let i = if k < self.global.len() {
+        for c in (0..self.cols.len()).rev() {
+            let az = self.cols[c][2];
+            self.column_rays(c);
+            self.ground_column(scene);
+            let sector = to_sector(az);
+            let ng = self.global.len();
+            for k in 0..ng + self.sectors[sector].len() {
+                let i = if k < ng {
                     self.global[k]
                 } else {
-                    self.sectors[sector][k - self.global.len()]
+                    self.sectors[sector][k - ng]
                 } as usize;
                 let cull = self.culls[i];
-                let mut d = az - cull.az;
-                if d > PI {
-                    d -= TAU;
-                } else if d < -PI {
-                    d += TAU;
-                }
+                let d = wrap(az - cull.az);
                 if d.abs() > cull.half {
                     continue;
                 }
-                self.primitive_column(scene, i, cull, [ux, uy], rng);
+                self.primitive_column(scene, i, cull, d, rng);
             }
-            self.finish_column(c, [ux, uy], rng, out);
+            self.finish_column(c, rng, out, trace.as_deref_mut());
+        }
+    }
+
+    /// The rays of column `c`, into `self.rays`.
+    fn column_rays(&mut self, c: usize) {
+        let [ux, uy, _] = self.cols[c];
+        for (r, la) in self.rays.iter_mut().zip(&self.lasers) {
+            let [cr, sr] = la.rot_cs;
+            let u = [ux * cr - uy * sr, ux * sr + uy * cr];
+            r.o = ray_from(la.vo, la.ho, u, la.sin, la.cos).0;
+            r.u = u;
         }
     }
 
@@ -190,57 +332,69 @@ impl Caster {
         for (i, p) in scene.prims.iter().enumerate() {
             let (c, r, z) = p.shape.bounds();
             let d = c[0].hypot(c[1]);
-            let r = r + 0.01;
-            let (az, half, lo_e, hi_e) = if d <= r * 1.05 {
+            // Any ray's horizontal line passes within `reach` of the sensor axis.
+            let r = r + 0.01 + self.reach;
+            let (z0, z1) = (z[0] - self.oz[1], z[1] - self.oz[0]);
+            let (az, lhalf, lo_e, hi_e) = if d <= r * 1.05 {
                 (0.0, PI + 0.1, -PI / 2.0, PI / 2.0)
             } else {
                 let (near, far) = (d - r, d + r);
-                let lo_e = if z[0] < 0.0 {
-                    elev_of(z[0], near)
-                } else {
-                    elev_of(z[0], far)
-                };
-                let hi_e = if z[1] > 0.0 {
-                    elev_of(z[1], near)
-                } else {
-                    elev_of(z[1], far)
-                };
+                let lo_e = elev_of(z0, if z0 < 0.0 { near } else { far });
+                let hi_e = elev_of(z1, if z1 > 0.0 { near } else { far });
                 (c[1].atan2(c[0]), (r / d).asin(), lo_e, hi_e)
             };
-            let lo = self.lasers.partition_point(|l| l.elev < lo_e - 1e-9);
-            let hi = self.lasers.partition_point(|l| l.elev <= hi_e + 1e-9);
-            if lo >= hi {
-                self.culls.push(Cull {
-                    az,
-                    half: -1.0,
-                    lo,
-                    hi,
-                });
+            let lasers = &self.lasers;
+            let lo = self
+                .by_elev
+                .partition_point(|&l| lasers[l as usize].elev < lo_e - 1e-9);
+            let hi = self
+                .by_elev
+                .partition_point(|&l| lasers[l as usize].elev <= hi_e + 1e-9);
+            // Laser l's ray at column azimuth a points at a + rot_l: it can reach the primitive when
+            // |a + rot_l - az| <= lhalf, so columns within lhalf + rot_half of az - rot_mid.
+            let half = if lo >= hi {
+                -1.0
+            } else {
+                lhalf + self.rot_half
+            };
+            self.culls.push(Cull {
+                az: az - self.rot_mid,
+                half,
+                lhalf,
+                lo,
+                hi,
+            });
+            if half < 0.0 {
                 continue;
             }
-            self.culls.push(Cull { az, half, lo, hi });
             if half > PI / 2.0 {
                 self.global.push(i as u32);
                 continue;
             }
-            let to_sector = |a: f64| {
-                (((a + PI) / TAU * SECTORS as f64).floor() as i64).rem_euclid(SECTORS as i64)
-            };
-            let first = to_sector(az - half);
-            let count = ((to_sector(az + half) - first).rem_euclid(SECTORS as i64)) + 1;
+            let first = to_sector(az - self.rot_mid - half) as i64;
+            let count = ((to_sector(az - self.rot_mid + half) as i64 - first)
+                .rem_euclid(SECTORS as i64))
+                + 1;
             for k in 0..count {
                 self.sectors[((first + k) % SECTORS as i64) as usize].push(i as u32);
             }
         }
     }
 
-    fn ground_column(&mut self, scene: &Scene, u: [f64; 2]) {
-        for (l, laser) in self.lasers.iter().enumerate() {
+    fn ground_column(&mut self, scene: &Scene) {
+        for (l, (laser, r)) in self.lasers.iter().zip(&self.rays).enumerate() {
             let b = &mut self.best[l];
             *b = EMPTY;
-            if let Some((t, cos)) = scene.ground.hit(u, laser.sin, laser.cos) {
+            let hit = if self.coaxial {
+                scene.ground.hit(r.u, laser.sin, laser.cos)
+            } else {
+                shifted_ground(&scene.ground, r.o).hit(r.u, laser.sin, laser.cos)
+            };
+            if let Some((t, cos)) = hit {
                 let s = t * laser.cos;
-                let m = scene.ground.material_at(s * u[0], s * u[1]);
+                let m = scene
+                    .ground
+                    .material_at(r.o[0] + s * r.u[0], r.o[1] + s * r.u[1]);
                 b.t = t;
                 b.cos = cos;
                 b.rho = m.reflectance;
@@ -250,36 +404,54 @@ impl Caster {
         }
     }
 
+    /// Primitive `i` against the lasers of the current column that `cull` lets through; `d` is the column's
+    /// azimuth less `cull.az`.
     fn primitive_column(
         &mut self,
         scene: &Scene,
         i: usize,
         cull: Cull,
-        u: [f64; 2],
+        d: f64,
         rng: &mut ChaCha8Rng,
     ) {
         let p = &scene.prims[i];
-        match p.shape {
-            Shape::Ellipsoid { .. } => {
-                for l in cull.lo..cull.hi {
-                    let la = self.lasers[l];
-                    let d = [la.cos * u[0], la.cos * u[1], la.sin];
-                    if let Some(h) = p.shape.ellipsoid_hit(d) {
-                        self.consider(l, &h, &p.material, p.owner, rng);
-                    }
+        let ellipsoid = matches!(p.shape, Shape::Ellipsoid { .. });
+        if self.coaxial && !ellipsoid {
+            let u = self.rays[0].u;
+            let Some(span) = p.shape.span(u[0], u[1]) else {
+                return;
+            };
+            let z = p.shape.z_range();
+            for k in cull.lo..cull.hi {
+                let l = self.by_elev[k] as usize;
+                let la = self.lasers[l];
+                if let Some(h) = vertical_hit(&span, z, la.tan, la.sin, la.cos) {
+                    self.consider(l, &h, &p.material, p.owner, rng);
                 }
             }
-            _ => {
-                let Some(span) = p.shape.span(u[0], u[1]) else {
-                    return;
-                };
-                let z = p.shape.z_range();
-                for l in cull.lo..cull.hi {
-                    let la = self.lasers[l];
-                    if let Some(h) = vertical_hit(&span, z, la.tan, la.sin, la.cos) {
-                        self.consider(l, &h, &p.material, p.owner, rng);
-                    }
-                }
+            return;
+        }
+        for k in cull.lo..cull.hi {
+            let l = self.by_elev[k] as usize;
+            let la = self.lasers[l];
+            if (d + la.drot).abs() > cull.lhalf {
+                continue;
+            }
+            let r = self.rays[l];
+            let shape = if self.coaxial {
+                p.shape
+            } else {
+                shifted(&p.shape, r.o)
+            };
+            let hit = if ellipsoid {
+                shape.ellipsoid_hit([la.cos * r.u[0], la.cos * r.u[1], la.sin])
+            } else {
+                shape
+                    .span(r.u[0], r.u[1])
+                    .and_then(|s| vertical_hit(&s, shape.z_range(), la.tan, la.sin, la.cos))
+            };
+            if let Some(h) = hit {
+                self.consider(l, &h, &p.material, p.owner, rng);
             }
         }
     }
@@ -341,13 +513,19 @@ impl Caster {
     fn finish_column(
         &mut self,
         c: usize,
-        u: [f64; 2],
         rng: &mut ChaCha8Rng,
         out: &mut Vec<[f32; 4]>,
+        mut trace: Option<&mut Vec<RayReturn>>,
     ) {
         let cfg = &self.cfg;
         let ego = self.ego[c];
-        for (l, (b, la)) in self.best.iter().zip(&self.lasers).enumerate() {
+        for (l, ((b, la), ray)) in self
+            .best
+            .iter()
+            .zip(&self.lasers)
+            .zip(&self.rays)
+            .enumerate()
+        {
             if ego >> l & 1 == 1 {
                 // The ego vehicle's body takes the pulse: nothing beyond it is seen.
                 continue;
@@ -359,7 +537,7 @@ impl Caster {
                 continue;
             }
             let range = b.t + cfg.range_noise_sd * rng.sample::<f64, _>(StandardNormal);
-            if !(MIN_RANGE..=cfg.max_range).contains(&range) {
+            if range < la.min_range || range > cfg.max_range {
                 continue;
             }
             let rho = (b.rho as f64 + b.spread as f64 * rng.sample::<f64, _>(StandardNormal))
@@ -380,11 +558,18 @@ impl Caster {
             };
             let s = range * la.cos;
             out.push([
-                (s * u[0]) as f32,
-                (s * u[1]) as f32,
-                (range * la.sin) as f32,
+                (ray.o[0] + s * ray.u[0]) as f32,
+                (ray.o[1] + s * ray.u[1]) as f32,
+                (ray.o[2] + range * la.sin) as f32,
                 intensity as f32,
             ]);
+            if let Some(t) = trace.as_deref_mut() {
+                t.push(RayReturn {
+                    column: c as u32,
+                    laser: la.id,
+                    range,
+                });
+            }
             if b.owner != NO_OWNER {
                 self.stats[b.owner as usize].points += 1;
             }

@@ -91,6 +91,9 @@ fn validate(cfg: &SimConfig) -> Result<(), SimError> {
         "must be in (0, 10) metres",
     )?;
     check(s.max_range > 1.0, "sensor.max_range", "must exceed 1 metre")?;
+    if let Some(lasers) = &s.lasers {
+        crate::lasers::validate(lasers)?;
+    }
     if let Some(b) = &s.ego_body {
         let ordered =
             (0..3).all(|k| b.min[k].is_finite() && b.max[k].is_finite() && b.min[k] < b.max[k]);
