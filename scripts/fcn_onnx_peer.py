@@ -70,14 +70,22 @@ def build_model(cfg, t):
     logits = layer("ConvTranspose", "deconv6a", "cat6a", False)
     nodes.append(helper.make_node("Softmax", [logits], ["objectness"], axis=1))
     boxes = layer("ConvTranspose", "deconv6b", "cat6b", False)
-    nodes.append(helper.make_node("Identity", [boxes], ["boxes"]))
+    cb = cfg["deconv6b"]["out_channels"]
+    if cb == 26:
+        # The front/rear head: channels 24-25 go through a softmax, as velofcn's inference does.
+        inits.append(numpy_helper.from_array(np.array([24, 2], dtype=np.int64), "split_sizes"))
+        nodes.append(helper.make_node("Split", [boxes, "split_sizes"], ["box24", "head"], axis=1))
+        nodes.append(helper.make_node("Softmax", ["head"], ["head_p"], axis=1))
+        nodes.append(helper.make_node("Concat", ["box24", "head_p"], ["boxes"], axis=1))
+    else:
+        nodes.append(helper.make_node("Identity", [boxes], ["boxes"]))
     graph = helper.make_graph(
         nodes,
         "velofcn",
         [helper.make_tensor_value_info("input", TensorProto.FLOAT, [1, 2, H, W])],
         [
             helper.make_tensor_value_info("objectness", TensorProto.FLOAT, [1, 2, H, W]),
-            helper.make_tensor_value_info("boxes", TensorProto.FLOAT, [1, 24, H, W]),
+            helper.make_tensor_value_info("boxes", TensorProto.FLOAT, [1, cb, H, W]),
         ],
         inits,
     )
@@ -147,7 +155,7 @@ def main():
         capture_output=True,
     )
     ours = np.fromfile(f"{args.work}/ours.f32", dtype="<f4")
-    obj_ours, box_ours = ours[: 2 * H * W].reshape(1, 2, H, W), ours[2 * H * W :].reshape(1, 24, H, W)
+    obj_ours, box_ours = ours[: 2 * H * W].reshape(1, 2, H, W), ours[2 * H * W :].reshape(1, -1, H, W)
     obj_ref, box_ref = session(model_bytes, 1).run(None, {"input": x})
     worst = 0.0
     for name, a, b in [("objectness", obj_ours, obj_ref), ("boxes", box_ours, box_ref)]:

@@ -74,7 +74,10 @@ impl Detector {
     ///
     /// - `points`: the point map, the one layout every stage reads ([`PointMapRef`]: its shape sets rows and cols).
     /// - `objectness`: `2 x rows x cols` softmax planes, channel 1 = vehicle.
-    /// - `boxes`: `24 x rows x cols`, the encoded corners of eq. (4) per cell.
+    /// - `boxes`: `24 x rows x cols`, the encoded corners of eq. (4) per cell; or `26 x rows x cols`, those and
+    ///   the 2 front/rear planes (probabilities that the vehicle faces along the canonical heading of the cell's
+    ///   box, [`Box3::canonical_for_view`], or opposite to it), as the network with that head and the box-map
+    ///   topic give them.
     ///
     /// Every valid cell whose vehicle probability beats its background probability and
     /// `objectness_threshold` is a candidate; its 24 values are decoded with the cell's exact point by the inverse
@@ -91,6 +94,11 @@ impl Detector {
     /// ones dropped and counted. With
     /// [`Refine::MeanOfNeighbours`] (not in the paper) a pick's box is fitted to the mean corner vector of its
     /// neighbours within `delta` instead of its own, and that box removes the points.
+    ///
+    /// With the front/rear planes (not in the paper), each detection's heading is then resolved last: the mean of
+    /// its support's flip probabilities picks the canonical heading of the final box or its half-turn, and gives
+    /// [`Detection::heading_confidence`]. Without them the heading is the corners' (up to a half-turn) and the
+    /// confidence 0.5.
     ///
     /// Returns an error only when the objectness or box buffer's length does not match the point map's shape.
     pub fn detect(
@@ -111,7 +119,10 @@ impl Detector {
             });
         };
         check("objectness", 2, rows, cols, objectness.len())?;
-        check("boxes", CODE, rows, cols, boxes.len())?;
+        let heading = boxes.len() == (CODE + 2) * n;
+        if !heading {
+            check("boxes", CODE, rows, cols, boxes.len())?;
+        }
         self.stats = DetectStats {
             cells: n,
             ..Default::default()
@@ -148,12 +159,19 @@ impl Detector {
                 &mut self.order,
             );
         }
+        if heading {
+            self.detections.iter_mut().for_each(resolve_heading);
+        } else {
+            self.detections
+                .iter_mut()
+                .for_each(|d| d.heading_confidence = 0.5);
+        }
         self.stats.detections = self.detections.len();
         Ok(&self.detections)
     }
 
     /// Runs only the NMS on given candidates (for benchmarks, tests and callers with their own decoding); their
-    /// `score` fields are overwritten. Candidates with a non-finite or out-of-range corner or point are skipped
+    /// `score` fields are overwritten, and the headings are left as the corners give them. Candidates with a non-finite or out-of-range corner or point are skipped
     /// and counted.
     pub fn run_nms(&mut self, candidates: &[Candidate]) -> &[Detection] {
         self.stats = DetectStats::default();
@@ -168,6 +186,10 @@ impl Detector {
         }
         self.stats.candidates = self.candidates.len();
         self.nms();
+        // The heading stays the corners' (the candidates' flip votes are the caller's to use).
+        self.detections
+            .iter_mut()
+            .for_each(|d| d.heading_confidence = 0.5);
         &self.detections
     }
 
@@ -226,6 +248,11 @@ impl Detector {
                 self.stats.non_finite += 1;
                 continue;
             }
+            let flip = if boxes.len() > CODE * n {
+                boxes[(CODE + 1) * n + k]
+            } else {
+                0.5
+            };
             let corners = decode_corners(&point, &code);
             let mut flat = [0.0f64; CODE];
             for (i, c) in corners.iter().enumerate() {
@@ -235,6 +262,7 @@ impl Detector {
                 cell: k as u32,
                 point,
                 objectness: fg[k],
+                flip: if flip.is_finite() { flip } else { 0.5 },
                 corners: flat,
                 score: 0,
             };
@@ -310,6 +338,7 @@ impl Detector {
             bbox.yaw = wrap_angle(bbox.yaw);
             removed[i] = true;
             let mut support = 1u32;
+            let mut flips = f64::from(candidates[i].flip);
             let bev = bbox.bev_corners();
             let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
             for [x, y] in bev {
@@ -321,6 +350,7 @@ impl Detector {
                 if !removed[j] && inside.contains(&candidates[j].point) {
                     removed[j] = true;
                     support += 1;
+                    flips += f64::from(candidates[j].flip);
                 }
             });
             let reach = config.centre_reach;
@@ -338,6 +368,8 @@ impl Detector {
                 count: counts[i],
                 objectness: candidates[i].objectness,
                 num_points: support,
+                // Until `resolve_heading`: the support's mean flip probability.
+                heading_confidence: (flips / f64::from(support)) as f32,
                 class: DetectionClass::Vehicle,
             });
         }
@@ -361,6 +393,21 @@ impl Detector {
     pub fn stats(&self) -> &DetectStats {
         &self.stats
     }
+}
+
+/// Turns a detection whose `heading_confidence` holds its support's mean flip probability `f` to the canonical
+/// heading of its box ([`Box3::canonical_for_view`]) or its half-turn, whichever the vote favours (ties keep the
+/// canonical one), and sets the confidence to `max(f, 1 - f)`.
+fn resolve_heading(d: &mut Detection) {
+    let f = f64::from(d.heading_confidence);
+    let canonical = d.bbox.canonical_for_view().yaw;
+    let (yaw, confidence) = if f > 0.5 {
+        (wrap_angle(canonical + std::f64::consts::PI), f)
+    } else {
+        (canonical, 1.0 - f)
+    };
+    d.bbox.yaw = yaw;
+    d.heading_confidence = confidence as f32;
 }
 
 /// The centre of the box whose flat corners (x, y, z per corner) are `v`: [`crate::index::centre`].
@@ -389,6 +436,7 @@ mod tests {
                 // On a surface 1.2-1.4 m beside the box: outside it, within 3 m of its extent.
                 point: Vector3::new(8.0 + 0.4 * i as f64, 1.2 + 0.02 * i as f64, -1.0),
                 objectness: 0.9,
+                flip: 0.5,
                 corners: flat,
                 score: 0,
             })

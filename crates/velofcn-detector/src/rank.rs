@@ -163,6 +163,7 @@ mod tests {
             count,
             objectness: 0.9,
             num_points: support,
+            heading_confidence: 0.5,
             class: crate::DetectionClass::Vehicle,
         }
     }

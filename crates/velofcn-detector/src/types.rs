@@ -26,6 +26,10 @@ pub struct Detection {
     pub objectness: f32,
     /// Candidate points inside the box that this pick removed, the picked one included (its support).
     pub num_points: u32,
+    /// Probability that the vehicle faces along `bbox.yaw` (not the opposite way): the front/rear head's vote,
+    /// averaged over the support. 0.5 when the box map has no front/rear planes; `bbox.yaw` is then the heading
+    /// of the network's corners, known up to a half-turn.
+    pub heading_confidence: f32,
     /// The class.
     pub class: DetectionClass,
 }
@@ -39,6 +43,9 @@ pub struct Candidate {
     pub point: Vector3<f64>,
     /// Vehicle probability of the cell.
     pub objectness: f32,
+    /// Probability, from the front/rear head, that the vehicle faces opposite to the canonical heading of this
+    /// cell's box ([`velofcn_geom::Box3::canonical_for_view`]); 0.5 without that head.
+    pub flip: f32,
     /// The 8 decoded corners `b_p` (eq. 4 inverted), x, y, z per corner in `velofcn_geom::CORNER_ORDER`.
     pub corners: [f64; 24],
     /// The NMS score (neighbours within delta), filled by the NMS.

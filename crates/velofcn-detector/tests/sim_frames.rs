@@ -143,3 +143,51 @@ fn tracker_on_a_simulated_sequence() {
         }
     }
 }
+
+/// With the front/rear planes of a perfect network (the true side of each car cell's canonical heading), every
+/// recovered car gets its true heading, not only its axis, with full confidence; without them about half the
+/// headings are a half-turn off (the canonical box is chosen by the view, not by the car's front).
+#[test]
+fn the_front_rear_planes_give_each_car_its_true_heading() {
+    let proj = default_projector();
+    let mut sim = Simulator::new(SimConfig::default(), 2024).unwrap();
+    let mut det = Detector::new(DetectConfig::default()).unwrap();
+    let (mut right, mut right_without, mut total) = (0, 0, 0);
+    for i in 0..4 {
+        let f = sim.frame(i);
+        let (cars, _, ignored) = split(&f);
+        let m = perfect_maps(&proj, &f.points, &cars, &ignored);
+        let n = m.labels.len();
+        let mut boxes = m.boxes.clone();
+        boxes.resize(26 * n, 0.5);
+        for k in 0..n {
+            if m.labels[k] == velofcn_geom::CellLabel::Vehicle {
+                let b = &cars[m.owner[k] as usize];
+                let flipped =
+                    velofcn_geom::wrap_angle(b.canonical_for_view().yaw - b.yaw).abs() > 1.0;
+                boxes[24 * n + k] = if flipped { 0.0 } else { 1.0 };
+                boxes[25 * n + k] = if flipped { 1.0 } else { 0.0 };
+            }
+        }
+        let without: Vec<Box3> = detect_boxes(&mut det, &m);
+        let with: Vec<_> = det
+            .detect(m.map.view(), &m.objectness, &boxes)
+            .unwrap()
+            .to_vec();
+        let (matched, _) = match_bev(&cars, &with.iter().map(|d| d.bbox).collect::<Vec<_>>(), 0.5);
+        let (matched_without, _) = match_bev(&cars, &without, 0.5);
+        let off = |a: f64, b: f64| velofcn_geom::wrap_angle(a - b).abs();
+        for (c, (mm, mw)) in matched.iter().zip(&matched_without).enumerate() {
+            if let (Some((j, _)), Some((jw, _))) = (mm, mw) {
+                total += 1;
+                right += usize::from(off(with[*j].bbox.yaw, cars[c].yaw) < 0.3);
+                right_without += usize::from(off(without[*jw].yaw, cars[c].yaw) < 0.3);
+                assert_eq!(with[*j].heading_confidence, 1.0);
+            }
+        }
+    }
+    println!("true headings: {right}/{total} with the front/rear planes, {right_without} without");
+    assert!(total >= 8, "too few cars: {total}");
+    assert_eq!(right, total);
+    assert!(right_without < total);
+}

@@ -159,6 +159,7 @@ fn det(b: Box3) -> Detection {
         count: 20,
         objectness: 0.9,
         num_points: 40,
+        heading_confidence: 0.5,
         class: DetectionClass::Vehicle,
     }
 }

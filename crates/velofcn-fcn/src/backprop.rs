@@ -16,7 +16,8 @@ pub struct TrainOutput<'a> {
     pub obj_logits: &'a [f32],
     /// `[batch, 2, h, w]` softmax of `obj_logits`; channel 1 = vehicle.
     pub objectness: &'a [f32],
-    /// `[batch, 24, h, w]` deconv6b box map.
+    /// `[batch, C, h, w]` deconv6b output: 24 box channels, then with the front/rear head its 2 logits (no
+    /// softmax here; the loss takes logits).
     pub boxes: &'a [f32],
 }
 

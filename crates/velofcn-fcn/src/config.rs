@@ -9,6 +9,10 @@ pub const IN_CHANNELS: usize = 2;
 pub const OBJ_CHANNELS: usize = 2;
 /// Box channels of deconv6b: 8 corners x 3 coordinates (paper Eq. (4)).
 pub const BOX_CHANNELS: usize = 24;
+/// Front/rear channels that deconv6b may add after the 24 box channels (not in the paper): logits, then (after
+/// inference's softmax) probabilities, that the vehicle faces along the canonical heading of the cell's box
+/// (`velofcn_geom::Box3::canonical_for_view`, channel 24) or the opposite way (channel 25).
+pub const HEADING_CHANNELS: usize = 2;
 
 /// One convolution or transposed convolution: `out_channels`, `kernel = [kh, kw]`, `stride = [sh, sw]`,
 /// `padding = [ph, pw]` (rows first, like the input's elevation x azimuth layout).
@@ -71,7 +75,8 @@ pub struct FcnConfig {
     pub deconv5b: ConvSpec,
     /// Objectness map, `out_channels` must be 2; output is the input's size.
     pub deconv6a: ConvSpec,
-    /// Box map, `out_channels` must be 24; output is the input's size.
+    /// Box map, `out_channels` 24 (the paper's) or 26 (24 + the [`HEADING_CHANNELS`] front/rear head); output
+    /// is the input's size.
     pub deconv6b: ConvSpec,
 }
 
@@ -86,7 +91,7 @@ impl Default for FcnConfig {
             deconv5a: ConvSpec::new(48, [4, 4], [2, 2], [1, 1]),
             deconv5b: ConvSpec::new(48, [4, 4], [2, 2], [1, 1]),
             deconv6a: ConvSpec::new(OBJ_CHANNELS, [4, 8], [2, 4], [1, 2]),
-            deconv6b: ConvSpec::new(BOX_CHANNELS, [4, 8], [2, 4], [1, 2]),
+            deconv6b: ConvSpec::new(BOX_CHANNELS + HEADING_CHANNELS, [4, 8], [2, 4], [1, 2]),
         }
     }
 }
@@ -210,6 +215,11 @@ fn deconv_out(n: usize, k: usize, s: usize, p: usize) -> Option<usize> {
 }
 
 impl FcnConfig {
+    /// Whether deconv6b carries the front/rear head ([`HEADING_CHANNELS`] after the 24 box channels).
+    pub fn has_heading(&self) -> bool {
+        self.deconv6b.out_channels == BOX_CHANNELS + HEADING_CHANNELS
+    }
+
     /// The spec of one layer.
     pub fn spec(&self, id: LayerId) -> &ConvSpec {
         match id {
@@ -255,9 +265,10 @@ impl FcnConfig {
                 "deconv6a.out_channels must be {OBJ_CHANNELS}"
             )));
         }
-        if self.deconv6b.out_channels != BOX_CHANNELS {
+        if ![BOX_CHANNELS, BOX_CHANNELS + HEADING_CHANNELS].contains(&self.deconv6b.out_channels) {
             return Err(Error::Config(format!(
-                "deconv6b.out_channels must be {BOX_CHANNELS}"
+                "deconv6b.out_channels must be {BOX_CHANNELS} or {} (with the front/rear head)",
+                BOX_CHANNELS + HEADING_CHANNELS
             )));
         }
         if !self.input_scale.iter().all(|s| s.is_finite()) {
@@ -361,15 +372,23 @@ mod tests {
         assert_eq!((s[2].ho, s[2].wo), (8, 32));
         assert_eq!((s[6].ho, s[6].wo), (64, 512));
         let macs = c.macs(64, 512).unwrap();
-        // Hand count: 12.6M + 42.5M + 42.5M + 75.5M + 2 x 151M + 25.2M + 302M.
-        assert_eq!(macs, 802_160_640);
-        assert_eq!(c.num_params(), 880_682);
+        // Hand count: 12.6M + 42.5M + 42.5M + 75.5M + 2 x 151M + 25.2M + 302M, and the front/rear head's 2 of
+        // deconv6b's 26 channels: 25.2M MACs and 2 x (96 x 32 + 1) parameters.
+        assert_eq!(macs, 802_160_640 + 25_165_824);
+        assert_eq!(c.num_params(), 880_682 + 6_146);
+        let mut paper = c.clone();
+        paper.deconv6b.out_channels = BOX_CHANNELS;
+        assert!(!paper.has_heading() && c.has_heading());
+        assert_eq!(paper.macs(64, 512).unwrap(), 802_160_640);
     }
 
     #[test]
     fn rejects_bad_configs() {
         let mut c = FcnConfig::default();
         c.deconv6a.out_channels = 3;
+        assert!(c.validate().is_err());
+        let mut c = FcnConfig::default();
+        c.deconv6b.out_channels = 25;
         assert!(c.validate().is_err());
         let c = FcnConfig::default();
         assert!(matches!(c.shapes(64, 510), Err(Error::Config(m)) if m.contains("deconv")));

@@ -1,8 +1,8 @@
 //! Inference: a context with every buffer preallocated for one input size.
 
-use crate::config::{BOX_CHANNELS, FcnConfig, LayerId, OBJ_CHANNELS};
+use crate::config::{BOX_CHANNELS, FcnConfig, HEADING_CHANNELS, LayerId, OBJ_CHANNELS};
 use crate::error::{Error, Result};
-use crate::layers::softmax_channels;
+use crate::layers::{softmax_channels, softmax2_in_place};
 use crate::model::Fcn;
 use crate::net::Forward;
 use faer::Par;
@@ -12,7 +12,9 @@ use faer::Par;
 pub struct FcnOutput<'a> {
     /// `[batch, 2, h, w]` softmax probabilities over deconv6a; channel 1 = vehicle, channel 0 = background.
     pub objectness: &'a [f32],
-    /// `[batch, 24, h, w]` deconv6b box map (encoded corners of Eq. (4)), no activation.
+    /// `[batch, C, h, w]` deconv6b box map: the encoded corners of Eq. (4) in channels 0-23, no activation; with
+    /// the front/rear head (C = 26, [`FcnConfig::has_heading`]) channels 24 and 25 are softmax probabilities that
+    /// the vehicle faces along the cell's canonical box heading, or the opposite way.
     pub boxes: &'a [f32],
 }
 
@@ -57,21 +59,27 @@ impl InferenceContext {
             self.fwd.batch,
             &mut self.probs,
         );
+        let batch = self.fwd.batch;
+        if self.fwd.config.has_heading() {
+            softmax_heading(&mut self.fwd.acts[LayerId::Deconv6b.index()], batch);
+        }
         Ok(FcnOutput {
             objectness: &self.probs,
             boxes: &self.fwd.acts[LayerId::Deconv6b.index()],
         })
     }
 
-    /// Number of values of each output: `(objectness, boxes)` = `(batch*2*h*w, batch*24*h*w)`.
+    /// Number of values of each output: `(objectness, boxes)` = `(batch*2*h*w, batch*C*h*w)`, with C = 24, or
+    /// 26 with the front/rear head.
     pub fn output_lens(&self) -> (usize, usize) {
         let (n, h, w) = self.dims();
-        (n * OBJ_CHANNELS * h * w, n * BOX_CHANNELS * h * w)
+        let c = self.fwd.config.deconv6b.out_channels;
+        (n * OBJ_CHANNELS * h * w, n * c * h * w)
     }
 
     /// [`InferenceContext::forward`] into caller-provided NCHW buffers (e.g. a shared-memory loan): the softmax
-    /// objectness `[batch, 2, h, w]` goes to `objectness_out` and deconv6b's box map `[batch, 24, h, w]` is
-    /// computed straight into `boxes_out`, with no intermediate copy. Makes no heap allocation after the
+    /// objectness `[batch, 2, h, w]` goes to `objectness_out` and deconv6b's box map `[batch, C, h, w]` (as
+    /// [`FcnOutput::boxes`]) is computed straight into `boxes_out`, with no intermediate copy. Makes no heap allocation after the
     /// context's first forward.
     ///
     /// Errors: as [`InferenceContext::forward`], and [`Error::Shape`] when an output's length is not
@@ -97,13 +105,25 @@ impl InferenceContext {
                 });
             }
         }
-        self.fwd.run_into(fcn, input, Some(boxes_out), par)?;
+        self.fwd.run_into(fcn, input, Some(&mut *boxes_out), par)?;
         softmax_batch(
             &self.fwd.acts[LayerId::Deconv6a.index()],
             self.fwd.batch,
             objectness_out,
         );
+        if self.fwd.config.has_heading() {
+            softmax_heading(boxes_out, self.fwd.batch);
+        }
         Ok(())
+    }
+}
+
+/// Softmax, in place, over the 2 front/rear channels (24 and 25) of each image of a `[batch, 26, h, w]` box map.
+fn softmax_heading(boxes: &mut [f32], batch: usize) {
+    let per = boxes.len() / batch;
+    let hw = per / (BOX_CHANNELS + HEADING_CHANNELS);
+    for image in boxes.chunks_exact_mut(per) {
+        softmax2_in_place(&mut image[BOX_CHANNELS * hw..]);
     }
 }
 

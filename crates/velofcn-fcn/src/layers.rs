@@ -155,6 +155,21 @@ pub fn exp_f32(x: f32) -> f32 {
     p * f32::from_bits(((k as i32 + 127) as u32) << 23)
 }
 
+/// Softmax over the 2 channels of a `[2, p]` buffer, in place (the front/rear head of deconv6b). Same arithmetic
+/// as [`softmax_channels`] with `c = 2`.
+pub fn softmax2_in_place(planes: &mut [f32]) {
+    let p = planes.len() / 2;
+    let (l0, l1) = planes.split_at_mut(p);
+    for (a, b) in l0.iter_mut().zip(l1.iter_mut()) {
+        let d = *b - *a;
+        let e = exp_f32(-d.abs());
+        let hi = 1.0 / (1.0 + e);
+        let lo = e * hi;
+        let up = d >= 0.0;
+        (*a, *b) = if up { (lo, hi) } else { (hi, lo) };
+    }
+}
+
 /// Softmax over the channels of a `[c, p]` buffer, `logits -> probs`. A NaN logit makes that pixel's
 /// probabilities NaN; never panics.
 pub fn softmax_channels(logits: &[f32], c: usize, probs: &mut [f32]) {

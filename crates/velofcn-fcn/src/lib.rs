@@ -3,7 +3,8 @@
 //! The fully convolutional network of Li, Zhang, Xia (2016), Fig. 2, as a small engine on faer matrix
 //! products: conv1 (stride 2 rows x 4 cols), conv2, conv3 (stride 2), deconv4, `concat(conv2, deconv4)` ->
 //! deconv5a / deconv5b, `concat(conv1, deconv5a)` -> deconv6a (2-channel softmax objectness),
-//! `concat(conv1, deconv5b)` -> deconv6b (24-channel box map, Eq. (4)). Tensors are NCHW f32; output maps are
+//! `concat(conv1, deconv5b)` -> deconv6b (24-channel box map, Eq. (4), optionally followed by a 2-channel
+//! softmax front/rear head, [`HEADING_CHANNELS`]). Tensors are NCHW f32; output maps are
 //! the input's size.
 //!
 //! - Convolutions: space-to-depth into phase planes, then per block of output rows an im2col made of contiguous
@@ -27,7 +28,8 @@
 //! let input = vec![0.0f32; 2 * 64 * 512];
 //! let out = ctx.forward(&fcn, &input, faer::Par::Seq).unwrap();
 //! assert_eq!(out.objectness.len(), 2 * 64 * 512);
-//! assert_eq!(out.boxes.len(), 24 * 64 * 512);
+//! // 24 box channels and the 2 front/rear channels of the default network.
+//! assert_eq!(out.boxes.len(), 26 * 64 * 512);
 //! ```
 #![warn(missing_docs)]
 #![warn(clippy::undocumented_unsafe_blocks)]
@@ -51,7 +53,8 @@ mod update;
 
 pub use backprop::{TrainContext, TrainOutput};
 pub use config::{
-    BOX_CHANNELS, ConvSpec, FcnConfig, IN_CHANNELS, LAYERS, LayerId, LayerShape, OBJ_CHANNELS,
+    BOX_CHANNELS, ConvSpec, FcnConfig, HEADING_CHANNELS, IN_CHANNELS, LAYERS, LayerId, LayerShape,
+    OBJ_CHANNELS,
 };
 pub use error::{Error, Result};
 pub use faer::Par;

@@ -262,3 +262,41 @@ fn default_model_gives_the_same_output_at_1_and_2_threads() {
         assert!((a - b).abs() <= 1e-5 * scale, "{a} vs {b}");
     }
 }
+
+#[test]
+fn the_front_rear_head_is_the_softmax_of_its_two_logits() {
+    // deconv6b with 26 channels: inference gives channels 24-25 as the softmax of the training context's logits,
+    // forward_into equals forward, and channels 0-23 stay raw.
+    let mut config = common::tiny();
+    config.deconv6b.out_channels = 26;
+    assert!(config.has_heading());
+    let fcn = Fcn::init(config.clone(), 6).unwrap();
+    let batch = 2;
+    let hw = H * W;
+    let input = common::noise(batch * 2 * hw, 9, -3.0, 3.0);
+    let mut infer = InferenceContext::new(&config, batch, H, W).unwrap();
+    let mut train = TrainContext::new(&config, batch, H, W).unwrap();
+    let raw = train
+        .forward(&fcn, &input, Par::Seq)
+        .unwrap()
+        .boxes
+        .to_vec();
+    let (n_obj, n_box) = infer.output_lens();
+    assert_eq!(n_box, batch * 26 * hw);
+    let (mut obj, mut boxes) = (vec![0.0; n_obj], vec![0.0; n_box]);
+    infer
+        .forward_into(&fcn, &input, &mut obj, &mut boxes, Par::Seq)
+        .unwrap();
+    assert_eq!(boxes, infer.forward(&fcn, &input, Par::Seq).unwrap().boxes);
+    for b in 0..batch {
+        let img = b * 26 * hw;
+        assert_eq!(boxes[img..img + 24 * hw], raw[img..img + 24 * hw]);
+        for k in 0..hw {
+            let (a, c) = (raw[img + 24 * hw + k] as f64, raw[img + 25 * hw + k] as f64);
+            let want = 1.0 / (1.0 + (a - c).exp());
+            let (p0, p1) = (boxes[img + 24 * hw + k], boxes[img + 25 * hw + k]);
+            assert!((p1 as f64 - want).abs() < 1e-5, "{p1} vs {want}");
+            assert!((p0 + p1 - 1.0).abs() < 1e-5);
+        }
+    }
+}

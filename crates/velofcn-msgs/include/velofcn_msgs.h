@@ -7,7 +7,8 @@
  *
  * Topics (iceoryx2 publish-subscribe services, user header = velofcn_FrameHeader):
  *   "velofcn/point_map"  payload: float[6 * rows * cols]  planes d, z, x, y, intensity, mask
- *   "velofcn/box_map"    payload: float[26 * rows * cols] planes objectness(2), boxes(24)
+ *   "velofcn/box_map"    payload: float[28 * rows * cols] planes objectness(2), boxes(24),
+ *                        heading(2): P(faces along the cell's canonical box heading), P(the opposite way)
  *   "velofcn/detections" payload: velofcn_Detections
  *   "velofcn/tracks"     payload: velofcn_Tracks
  * The slice payloads have iceoryx2 type name "f32".
@@ -17,12 +18,12 @@
 
 #include <stdint.h>
 
-#define VELOFCN_SCHEMA_VERSION 1u
+#define VELOFCN_SCHEMA_VERSION 2u
 #define VELOFCN_MAX_STAGES 4
 #define VELOFCN_MAX_DETECTIONS 128
 #define VELOFCN_MAX_TRACKS 128
 #define VELOFCN_POINT_MAP_PLANES 6
-#define VELOFCN_BOX_MAP_PLANES 26
+#define VELOFCN_BOX_MAP_PLANES 28
 
 /* Point-map planes (velofcn_geom::Plane): plane p of a rows x cols map starts at p * rows * cols */
 #define VELOFCN_PLANE_D 0
@@ -79,7 +80,7 @@ typedef struct velofcn_Detection {
     float yaw;
     float score;
     uint32_t support;
-    uint32_t reserved;
+    float heading_confidence; /* P(the vehicle faces along yaw); 0.5 = known up to a half-turn */
 } velofcn_Detection;
 
 typedef struct velofcn_Detections {

@@ -4,7 +4,7 @@ use iceoryx2::prelude::ZeroCopySend;
 
 /// Version of the message layout. Bumped on any change of a `#[repr(C)]` type in this crate; a
 /// consumer rejects samples of another version.
-pub const SCHEMA_VERSION: u32 = 1;
+pub const SCHEMA_VERSION: u32 = 2;
 
 /// Number of stage slots in a [`FrameHeader`] (three are used: ingest, infer, detect).
 pub const MAX_STAGES: usize = 4;

@@ -11,9 +11,11 @@ use crate::header::{FrameHeader, SCHEMA_VERSION};
 /// intensity, mask; see [`velofcn_geom::Plane`]).
 pub const POINT_MAP_PLANES: usize = velofcn_geom::PLANES;
 
-/// Planes of a box map: 2 objectness planes (softmax of deconv6a: background, vehicle) then 24
-/// box planes (deconv6b: the 8 corners' offsets, eq. 3).
-pub const BOX_MAP_PLANES: usize = 26;
+/// Planes of a box map: 2 objectness planes (softmax of deconv6a: background, vehicle), 24 box planes
+/// (deconv6b: the 8 corners' offsets, eq. 3), then 2 front/rear planes (softmax: the probability that the vehicle
+/// faces along the canonical heading of the cell's box, `velofcn_geom::Box3::canonical_for_view`, and that it
+/// faces the opposite way; both 0.5 from a model without that head).
+pub const BOX_MAP_PLANES: usize = 28;
 
 /// Upper bound on rows and on columns accepted from shared memory (protects size arithmetic).
 pub const MAX_DIM: u32 = 8192;
@@ -147,6 +149,17 @@ impl<'a> BoxMapView<'a> {
 
     /// The 24 box planes, `24 * rows * cols`.
     pub fn boxes(&self) -> &'a [f32] {
+        &self.data[2 * self.rows * self.cols..26 * self.rows * self.cols]
+    }
+
+    /// The 2 front/rear planes, `2 * rows * cols`.
+    pub fn heading(&self) -> &'a [f32] {
+        &self.data[26 * self.rows * self.cols..]
+    }
+
+    /// The box planes followed by the front/rear planes, `26 * rows * cols`: what
+    /// `velofcn_detector::Detector::detect` reads.
+    pub fn boxes_and_heading(&self) -> &'a [f32] {
         &self.data[2 * self.rows * self.cols..]
     }
 }
@@ -175,9 +188,13 @@ mod tests {
     #[test]
     fn box_map_splits_objectness_and_boxes() {
         let data = vec![0.5f32; box_map_len(2, 4)];
-        let v = BoxMapView::new(&header(2, 4, 26), &data).unwrap();
+        let data: Vec<f32> = (0..data.len()).map(|i| i as f32).collect();
+        let v = BoxMapView::new(&header(2, 4, 28), &data).unwrap();
         assert_eq!(v.objectness().len(), 16);
         assert_eq!(v.boxes().len(), 24 * 8);
+        assert_eq!((v.boxes()[0], v.heading()[0]), (16.0, 16.0 + 24.0 * 8.0));
+        assert_eq!(v.heading().len(), 16);
+        assert_eq!(v.boxes_and_heading().len(), 26 * 8);
     }
 
     #[test]

@@ -25,15 +25,18 @@ pub struct Detection {
     pub width: f32,
     /// Vertical extent.
     pub height: f32,
-    /// Heading about z.
+    /// Heading about z, radians from +x toward +y, in (-pi, pi]: the direction the vehicle faces when
+    /// `heading_confidence` is above 0.5, otherwise known only up to a half-turn.
     pub yaw: f32,
     /// Confidence that ranks the detections: the paper's NMS count, or the score of the `[detect.rank]` table (see
     /// `velofcn_detector::RankConfig`); higher is surer. Comparable within one configuration only.
     pub score: f32,
     /// Number of candidate boxes that supported this one in NMS.
     pub support: u32,
-    /// Reserved, zero.
-    pub reserved: u32,
+    /// Probability, from the network's front/rear head, that the vehicle faces along `yaw` and not the opposite
+    /// way; 0.5 when the model has no such head (the heading is then known up to a half-turn). For a track, its
+    /// votes summed over its detections.
+    pub heading_confidence: f32,
 }
 
 /// The detections of one frame.

@@ -52,7 +52,7 @@ fn rust_layout() -> Vec<(String, usize)> {
         yaw,
         score,
         support,
-        reserved
+        heading_confidence
     });
     ty!(Detections {
         count,

@@ -16,6 +16,10 @@
 //!
 //! The gradient is `dL/do^a_{p,c} = w1 w2 (softmax(o^a_p)_c - [c = l_p])` and
 //! `dL/do^b_p = 2 w_box w2 (o^b_p - b'_p)`.
+//!
+//! Not in the paper: when the box output has the 2 front/rear channels (26 instead of 24), vehicle points add
+//! `w_heading w2 L_head(p)`, with `L_head(p) = -log softmax(o^h_p)_{f_p}` and `f_p` = 1 when the vehicle faces
+//! opposite to the canonical heading its box target is encoded with ([`crate::sample::Sample::flipped`]).
 
 use serde::{Deserialize, Serialize};
 use velofcn_geom::{CellLabel, ENCODING_LEN};
@@ -35,6 +39,8 @@ pub struct LossConfig {
     /// `n_bar` times a point of an average car, and its box target (where on the car the point lies) cannot be
     /// inferred from one point, so unclipped `w2` fills the box gradient with noise.
     pub w2_max: f64,
+    /// The weight of the front/rear loss (used only by a network with that head).
+    pub w_heading: f64,
 }
 
 impl Default for LossConfig {
@@ -43,6 +49,7 @@ impl Default for LossConfig {
             k: 4.0,
             w_box: 0.1,
             w2_max: 0.0,
+            w_heading: 1.0,
         }
     }
 }
@@ -54,6 +61,7 @@ impl LossConfig {
             ("loss.k", self.k),
             ("loss.w_box", self.w_box),
             ("loss.w2_max", self.w2_max),
+            ("loss.w_heading", self.w_heading),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(TrainError::Config {
@@ -73,6 +81,8 @@ pub struct LossParts {
     pub obj: f64,
     /// `w_box sum w2 L_box`.
     pub boxes: f64,
+    /// `w_heading sum w2 L_head` (0 without the front/rear head).
+    pub heading: f64,
     /// Vehicle cells.
     pub vehicle: usize,
     /// Background cells.
@@ -80,15 +90,16 @@ pub struct LossParts {
 }
 
 impl LossParts {
-    /// `obj + boxes`.
+    /// `obj + boxes + heading`.
     pub fn total(&self) -> f64 {
-        self.obj + self.boxes
+        self.obj + self.boxes + self.heading
     }
 
     /// Adds another frame's parts.
     pub fn add(&mut self, o: &LossParts) {
         self.obj += o.obj;
         self.boxes += o.boxes;
+        self.heading += o.heading;
         self.vehicle += o.vehicle;
         self.background += o.background;
     }
@@ -98,6 +109,7 @@ impl LossParts {
         LossParts {
             obj: self.obj * s,
             boxes: self.boxes * s,
+            heading: self.heading * s,
             ..*self
         }
     }
@@ -148,7 +160,7 @@ impl Loss {
     /// Loss of one frame and its gradient w.r.t. the network outputs.
     ///
     /// - `logits`: `[2, rows, cols]` deconv6a output before the softmax, channel 1 = vehicle.
-    /// - `boxes`: `[24, rows, cols]` deconv6b output.
+    /// - `boxes`: `[24, rows, cols]` deconv6b output, or `[26, rows, cols]` with the front/rear logits.
     /// - `grad_logits`, `grad_boxes`: overwritten with `dL/dlogits`, `dL/dboxes` times `scale` (e.g. `1 / batch`).
     ///
     /// The returned parts are unscaled. Allocates nothing.
@@ -182,11 +194,17 @@ fn frame_impl(
     scale: f64,
 ) -> Result<LossParts> {
     let n = sample.rows() * sample.cols();
+    let heading = boxes.len() == (ENCODING_LEN + 2) * n;
+    let box_len = if heading {
+        boxes.len()
+    } else {
+        ENCODING_LEN * n
+    };
     for (what, got, expected) in [
         ("logits", logits.len(), 2 * n),
         ("grad_logits", grad_logits.len(), 2 * n),
-        ("boxes", boxes.len(), ENCODING_LEN * n),
-        ("grad_boxes", grad_boxes.len(), ENCODING_LEN * n),
+        ("boxes", boxes.len(), box_len),
+        ("grad_boxes", grad_boxes.len(), box_len),
     ] {
         if got != expected {
             return Err(TrainError::Shape {
@@ -241,6 +259,23 @@ fn frame_impl(
                 grad_boxes[j * n + k] = (2.0 * wb * r * scale) as f32;
             }
             parts.boxes += wb * sq;
+        }
+        if is_car && heading && cfg.w_heading > 0.0 {
+            let flipped = sample
+                .flipped
+                .get(sample.owner[k] as usize)
+                .copied()
+                .unwrap_or(false);
+            let (i0, i1) = (ENCODING_LEN * n + k, (ENCODING_LEN + 1) * n + k);
+            let (a, b) = (boxes[i0] as f64, boxes[i1] as f64);
+            let m = a.max(b);
+            let lse = m + ((a - m).exp() + (b - m).exp()).ln();
+            let wh = cfg.w_heading * w2;
+            parts.heading += wh * (lse - if flipped { b } else { a });
+            let s = wh * scale;
+            let (f0, f1) = if flipped { (0.0, 1.0) } else { (1.0, 0.0) };
+            grad_boxes[i0] = (s * ((a - lse).exp() - f0)) as f32;
+            grad_boxes[i1] = (s * ((b - lse).exp() - f1)) as f32;
         }
     }
     Ok(parts)
@@ -299,6 +334,7 @@ mod tests {
             k,
             w_box: 0.5,
             w2_max: 0.0,
+            w_heading: 1.0,
         };
         let logits = vec![0.0; 16];
         let boxes = vec![1.0; 24 * 8];
@@ -339,6 +375,7 @@ mod tests {
                 k: 4.0,
                 w_box: 0.5,
                 w2_max,
+                w_heading: 1.0,
             };
             let (mut gl, mut gb) = (vec![0.0; 16], vec![0.0; 24 * 8]);
             let p = Loss { cfg, n_bar: 2.0 }
@@ -380,26 +417,68 @@ mod tests {
 
     #[test]
     fn gradient_matches_finite_differences() {
-        let s = hand_made();
+        gradient_fd(24);
+    }
+
+    #[test]
+    fn gradient_with_the_front_rear_head_matches_finite_differences() {
+        gradient_fd(26);
+    }
+
+    #[test]
+    fn the_front_rear_loss_follows_the_flip_of_each_car() {
+        // Zero head logits: ln 2 per car cell, weighted by w2 (2/3 for A's 3 cells, 2 for B's one).
+        let mut s = hand_made();
+        s.flipped = vec![true, false];
+        let cfg = LossConfig {
+            w_heading: 0.5,
+            ..LossConfig::default()
+        };
+        let (mut gl, mut gb) = (vec![0.0; 16], vec![0.0; 26 * 8]);
+        let p = Loss { cfg, n_bar: 2.0 }
+            .frame(&s, &[0.0; 16], &[0.0; 26 * 8], &mut gl, &mut gb, 1.0)
+            .unwrap();
+        let ln2 = std::f64::consts::LN_2;
+        assert!((p.heading - 0.5 * ln2 * (3.0 * 2.0 / 3.0 + 2.0)).abs() < 1e-9);
+        // Car A (flipped) pushes channel 25 up, car B channel 24; other cells get no head gradient.
+        assert!(gb[25 * 8] < 0.0 && gb[24 * 8] > 0.0);
+        assert!(gb[24 * 8 + 3] < 0.0 && gb[25 * 8 + 3] > 0.0);
+        for c in 4..8 {
+            assert_eq!((gb[24 * 8 + c], gb[25 * 8 + c]), (0.0, 0.0));
+        }
+        // The 24-channel output has no head loss.
+        let mut gb24 = vec![0.0; 24 * 8];
+        let p24 = Loss { cfg, n_bar: 2.0 }
+            .frame(&s, &[0.0; 16], &[0.0; 24 * 8], &mut gl, &mut gb24, 1.0)
+            .unwrap();
+        assert_eq!(p24.heading, 0.0);
+        assert_eq!(p24.obj, p.obj);
+    }
+
+    fn gradient_fd(channels: usize) {
+        let mut s = hand_made();
+        s.flipped = vec![true, false];
         let cfg = LossConfig {
             k: 4.0,
             w_box: 0.3,
             w2_max: 0.0,
+            w_heading: 1.0,
         };
         let mut rng = ChaCha8Rng::seed_from_u64(1);
         let logits: Vec<f32> = (0..16).map(|_| rng.random_range(-3.0..3.0)).collect();
-        let mut s = s;
         s.boxes
             .iter_mut()
             .for_each(|b| *b = rng.random_range(-2.0..2.0));
-        let boxes: Vec<f32> = (0..192).map(|_| rng.random_range(-2.0..2.0)).collect();
+        let boxes: Vec<f32> = (0..channels * 8)
+            .map(|_| rng.random_range(-2.0..2.0))
+            .collect();
         let scale = 0.5;
-        let (mut gl, mut gb) = (vec![0.0; 16], vec![0.0; 192]);
+        let (mut gl, mut gb) = (vec![0.0; 16], vec![0.0; channels * 8]);
         Loss { cfg, n_bar: 2.5 }
             .frame(&s, &logits, &boxes, &mut gl, &mut gb, scale)
             .unwrap();
         let loss = |l: &[f32], b: &[f32]| {
-            let (mut a, mut c) = (vec![0.0; 16], vec![0.0; 192]);
+            let (mut a, mut c) = (vec![0.0; 16], vec![0.0; channels * 8]);
             scale
                 * Loss { cfg, n_bar: 2.5 }
                     .frame(&s, l, b, &mut a, &mut c, 1.0)

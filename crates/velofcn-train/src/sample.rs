@@ -102,6 +102,9 @@ pub struct Sample {
     pub owner: Vec<u32>,
     /// Vehicle cells per car box, `n(p)` of the paper for the points of that box.
     pub cells_per_car: Vec<u32>,
+    /// Per car box, whether the vehicle faces opposite to the canonical heading that its box target is encoded
+    /// with ([`Box3::canonical_for_view`]): the front/rear head's target.
+    pub flipped: Vec<bool>,
     /// Counts of the last fill.
     pub stats: TargetStats,
     points: Vec<[f32; 4]>,
@@ -120,6 +123,7 @@ impl Sample {
             boxes: vec![0.0; ENCODING_LEN * n],
             owner: vec![u32::MAX; n],
             cells_per_car: Vec::new(),
+            flipped: Vec::new(),
             stats: TargetStats::default(),
             points: Vec::new(),
             truth: GroundTruth::default(),
@@ -194,6 +198,11 @@ impl Sample {
         if let Some(view) = &truth.labelled {
             ignore_unlabelled(&self.map, &mut self.labels, &mut self.stats, view, t);
         }
+        self.flipped.clear();
+        self.flipped.extend(truth.cars.iter().map(|b| {
+            velofcn_geom::wrap_angle(b.canonical_for_view().yaw - b.yaw).abs()
+                > std::f64::consts::FRAC_PI_2
+        }));
         self.cells_per_car.clear();
         self.cells_per_car.resize(truth.cars.len(), 0);
         for &o in &self.owner {

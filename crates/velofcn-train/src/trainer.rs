@@ -6,7 +6,7 @@ use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use velofcn_fcn::{Fcn, FcnConfig, Gradients, Par, TrainContext};
-use velofcn_geom::{CellLabel, Projector, ProjectorConfig};
+use velofcn_geom::{CellLabel, ENCODING_LEN, Projector, ProjectorConfig};
 
 use crate::augment::{AugmentConfig, RigidTransform};
 use crate::error::{Result, TrainError};
@@ -114,6 +114,10 @@ pub struct ValReport {
     /// [`crate::val_ap`]); 0 in checkpoints written before it existed.
     #[serde(default)]
     pub bev_ap40: f64,
+    /// Vehicle cells whose front/rear head picks the true heading (the larger probability), as a fraction of the
+    /// vehicle cells; 0 without that head or in checkpoints written before it existed.
+    #[serde(default)]
+    pub heading_accuracy: f64,
 }
 
 impl ValReport {
@@ -249,7 +253,7 @@ impl Trainer {
             frame: TrainFrame::default(),
             input: vec![0.0; b * 2 * n],
             grad_logits: vec![0.0; b * 2 * n],
-            grad_boxes: vec![0.0; b * 24 * n],
+            grad_boxes: vec![0.0; b * cfg.model.deconv6b.out_channels * n],
             order: Vec::new(),
             order_epoch: None,
             cfg,
@@ -324,6 +328,7 @@ impl Trainer {
                 .copy_from_slice(self.samples[slot].input());
         }
         let out = self.ctx.forward(&self.fcn, &self.input, self.par)?;
+        let cb = self.cfg.model.deconv6b.out_channels;
         let mut loss = LossParts::default();
         let scale = 1.0 / b as f64;
         for (slot, s) in self.samples.iter().enumerate() {
@@ -334,9 +339,9 @@ impl Trainer {
             .frame(
                 s,
                 &out.obj_logits[slot * 2 * n..(slot + 1) * 2 * n],
-                &out.boxes[slot * 24 * n..(slot + 1) * 24 * n],
+                &out.boxes[slot * cb * n..(slot + 1) * cb * n],
                 &mut self.grad_logits[slot * 2 * n..(slot + 1) * 2 * n],
-                &mut self.grad_boxes[slot * 24 * n..(slot + 1) * 24 * n],
+                &mut self.grad_boxes[slot * cb * n..(slot + 1) * cb * n],
                 scale,
             )?;
             loss.add(&p);
@@ -383,8 +388,10 @@ impl Trainer {
         let n = h * w;
         let mut sample = Sample::new(h, w);
         let mut frame = TrainFrame::default();
-        let (mut gl, mut gb) = (vec![0.0; 2 * n], vec![0.0; 24 * n]);
-        let (mut err_sum, mut err_count) = (0.0, 0usize);
+        let cb = self.cfg.model.deconv6b.out_channels;
+        let (mut gl, mut gb) = (vec![0.0; 2 * n], vec![0.0; cb * n]);
+        let mut probs = vec![0.0; cb * n];
+        let (mut err_sum, mut err_count, mut heading_right) = (0.0, 0usize, 0usize);
         let mut detector = Detector::new(DetectConfig::pipeline())?;
         let mut ap = ApAccumulator::default();
         let count = if limit == 0 {
@@ -418,16 +425,27 @@ impl Trainer {
                         .sum();
                     err_sum += sq.sqrt();
                     err_count += 1;
+                    if cb > ENCODING_LEN {
+                        let says_flipped = out.boxes[25 * n + k] > out.boxes[24 * n + k];
+                        let flipped = sample.flipped.get(sample.owner[k] as usize);
+                        heading_right += usize::from(flipped == Some(&says_flipped));
+                    }
                 }
             }
+            // The detector reads the front/rear head as probabilities, as inference gives them.
+            probs.copy_from_slice(out.boxes);
+            if cb > ENCODING_LEN {
+                velofcn_fcn::layers::softmax2_in_place(&mut probs[ENCODING_LEN * n..]);
+            }
             let points = velofcn_geom::PointMapRef::new(h, w, &sample.map)?;
-            let dets = detector.detect(points, out.objectness, out.boxes)?;
+            let dets = detector.detect(points, out.objectness, &probs)?;
             ap.add_frame(dets, &frame.truth.cars, &frame.truth.ignored, 0.7);
             rep.frames += 1;
         }
         rep.bev_ap40 = ap.ap40();
         rep.loss = rep.loss.scaled(1.0 / count.max(1) as f64);
         rep.box_error_m = err_sum / err_count.max(1) as f64;
+        rep.heading_accuracy = heading_right as f64 / err_count.max(1) as f64;
         Ok(rep)
     }
 }
@@ -454,7 +472,8 @@ mod tests {
         grads: Option<&mut Gradients>,
     ) -> f64 {
         let n = s.rows() * s.cols();
-        let (mut gl, mut gb) = (vec![0.0; 2 * n], vec![0.0; 24 * n]);
+        let cb = cfg.model.deconv6b.out_channels;
+        let (mut gl, mut gb) = (vec![0.0; 2 * n], vec![0.0; cb * n]);
         let out = ctx.forward(fcn, s.input(), Par::Seq).unwrap();
         let p = Loss {
             cfg: cfg.loss,

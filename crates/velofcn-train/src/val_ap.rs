@@ -106,6 +106,7 @@ mod tests {
             count: score as u32,
             objectness: 0.9,
             num_points: 10,
+            heading_confidence: 0.5,
             class: DetectionClass::Vehicle,
         }
     }

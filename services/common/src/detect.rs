@@ -31,7 +31,7 @@ pub struct Detect {
 }
 
 /// A box as the message's fields (centre, size, yaw; metres and radians, lidar frame).
-fn box_msg(b: &Box3, score: f32, support: u32) -> Detection {
+fn box_msg(b: &Box3, score: f32, support: u32, heading_confidence: f32) -> Detection {
     Detection {
         x: b.center.x as f32,
         y: b.center.y as f32,
@@ -42,20 +42,20 @@ fn box_msg(b: &Box3, score: f32, support: u32) -> Detection {
         yaw: b.yaw as f32,
         score,
         support,
-        reserved: 0,
+        heading_confidence,
     }
 }
 
 /// A library detection as a message.
 pub fn to_msg(d: &velofcn_detector::Detection) -> Detection {
-    box_msg(&d.bbox, d.score, d.num_points)
+    box_msg(&d.bbox, d.score, d.num_points, d.heading_confidence)
 }
 
 /// A library track as a message (its box's score is 1, its support the track's hits).
 pub fn track_msg(t: &velofcn_detector::Track) -> Track {
     Track {
         id: t.id,
-        bbox: box_msg(&t.bbox, 1.0, t.hits),
+        bbox: box_msg(&t.bbox, 1.0, t.hits, t.heading_confidence),
         vx: t.velocity.x as f32,
         vy: t.velocity.y as f32,
         age: t.age,
@@ -82,7 +82,9 @@ impl Task for Detect {
         if (p.rows(), p.cols()) != (b.rows(), b.cols()) {
             return Ok(Verdict::Reject("point map and box map dimensions differ"));
         }
-        let found = self.detector.detect(p, b.objectness(), b.boxes())?;
+        let found = self
+            .detector
+            .detect(p, b.objectness(), b.boxes_and_heading())?;
         dets.fill(found.iter().map(to_msg));
         let t = self.tracker.update(found, input.stamp_s);
         tracks.fill(t.iter().map(track_msg));

@@ -12,7 +12,7 @@ use crate::ports::{MapOutput, NewestPointMap};
 use crate::stage::{Task, Verdict, serve};
 
 /// The network with its preallocated context: a point map in, a box map out (2 objectness
-/// planes, then the 24 box planes of eq. 3).
+/// planes, the 24 box planes of eq. 3, then the 2 front/rear planes).
 pub struct Infer {
     fcn: Fcn,
     ctx: InferenceContext,
@@ -63,17 +63,22 @@ impl Task for Infer {
         })
     }
 
-    /// Runs the network on `points`' (d, z) planes into `out` (`26 x rows x cols`). A map of
-    /// other dimensions than the context's is rejected.
+    /// Runs the network on `points`' (d, z) planes into `out` (`28 x rows x cols`,
+    /// `velofcn_msgs::BOX_MAP_PLANES`). A model without the front/rear head gets 0.5 in both of
+    /// those planes (heading unknown up to a half-turn). A map of other dimensions than the
+    /// context's is rejected.
     fn process(&mut self, points: PointMapRef<'_>, out: &mut [f32]) -> Result<Verdict> {
         if (points.rows(), points.cols()) != self.dims {
             return Ok(Verdict::Reject(
                 "point map of other dimensions than the model context",
             ));
         }
-        let (objectness, boxes) = out.split_at_mut(2 * self.dims.0 * self.dims.1);
+        let n = self.dims.0 * self.dims.1;
+        let (objectness, rest) = out.split_at_mut(2 * n);
+        let (boxes, unknown) = rest.split_at_mut(self.fcn.config().deconv6b.out_channels * n);
         self.ctx
             .forward_into(&self.fcn, points.fcn_input(), objectness, boxes, self.par)?;
+        unknown.fill(0.5);
         Ok(Verdict::Publish)
     }
 }
@@ -131,6 +136,29 @@ mod tests {
         let n = rows * cols;
         assert_eq!(&out[..2 * n], want.objectness);
         assert_eq!(&out[2 * n..], want.boxes);
+        assert!(fcn.config().has_heading() && want.boxes.len() == 26 * n);
+    }
+
+    #[test]
+    fn a_model_without_the_front_rear_head_leaves_the_heading_unknown() {
+        let c = PipelineConfig::default();
+        let mut config = FcnConfig::default();
+        config.deconv6b.out_channels = velofcn_fcn::BOX_CHANNELS;
+        let fcn = Fcn::init(config, 3).unwrap();
+        let (rows, cols) = (c.projection.rows, c.projection.cols);
+        let mut infer = Infer {
+            ctx: InferenceContext::new(fcn.config(), 1, rows, cols).unwrap(),
+            fcn,
+            par: Par::Seq,
+            dims: (rows, cols),
+        };
+        let data = vec![0.0; 6 * rows * cols];
+        let mut out = vec![f32::NAN; box_map_len(rows, cols)];
+        let map = PointMapRef::new(rows, cols, &data).unwrap();
+        assert_eq!(infer.process(map, &mut out).unwrap(), Verdict::Publish);
+        let n = rows * cols;
+        assert!(out[26 * n..].iter().all(|&v| v == 0.5));
+        assert!(out[..26 * n].iter().all(|v| v.is_finite()));
     }
 
     #[test]

@@ -83,11 +83,12 @@ impl Kalman {
     }
 
     /// Fuses a detection. A measured heading more than 90 degrees from the state's is turned by 180 degrees
-    /// first (a box's front and back look alike), as AB3DMOT does.
-    pub(crate) fn update(&mut self, b: &Box3, n: &Noise) {
+    /// first (a box's front and back look alike), as AB3DMOT does; returns whether it was.
+    pub(crate) fn update(&mut self, b: &Box3, n: &Noise) -> bool {
         let mut z = measurement(b);
         let mut dyaw = wrap_angle(z[3] - self.x[3]);
-        if dyaw.abs() > std::f64::consts::FRAC_PI_2 {
+        let turned = dyaw.abs() > std::f64::consts::FRAC_PI_2;
+        if turned {
             z[3] = wrap_angle(z[3] + std::f64::consts::PI);
             dyaw = wrap_angle(z[3] - self.x[3]);
         }
@@ -104,7 +105,7 @@ impl Kalman {
         // H = [I_7 | 0], so H P H^T and P H^T are blocks of P.
         let s = self.p.fixed_view::<7, 7>(0, 0) + r;
         let Some(s_inv) = s.try_inverse() else {
-            return;
+            return turned;
         };
         let pht: K = self.p.fixed_view::<10, 7>(0, 0).into_owned();
         let k = pht * s_inv;
@@ -115,6 +116,12 @@ impl Kalman {
         ikh.fixed_view_mut::<10, 7>(0, 0)
             .copy_from(&(SMatrix::<f64, 10, 7>::identity() - k));
         self.p = ikh * self.p * ikh.transpose() + k * r * k.transpose();
+        turned
+    }
+
+    /// Turns the state's heading by 180 degrees (the box and the velocity stay).
+    pub(crate) fn turn(&mut self) {
+        self.x[3] = wrap_angle(self.x[3] + std::f64::consts::PI);
     }
 
     /// The state as a box.

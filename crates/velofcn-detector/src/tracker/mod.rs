@@ -2,6 +2,11 @@
 //! constant-velocity Kalman filter, match tracks to detections by Hungarian assignment on a gated similarity,
 //! update the matched, start tentative tracks from the unmatched detections, confirm after `min_hits`
 //! consecutive hits, delete after more than `max_age` frames without one.
+//!
+//! The heading (not in AB3DMOT): each track sums the log-odds of its detections' front/rear votes
+//! ([`Detection::heading_confidence`], signed by whether the detection's yaw agrees with the track's) and turns
+//! its heading by 180 degrees when the sum says it faces the other way. Detections without that head (confidence
+//! 0.5) add nothing, and the heading is then AB3DMOT's: its first detection's, up to a half-turn.
 
 mod assign;
 mod kalman;
@@ -139,6 +144,22 @@ pub struct Track {
     pub hits: u32,
     /// Frames since its last match (0 when matched this frame).
     pub misses: u32,
+    /// Probability that the vehicle faces along `bbox.yaw`, from its detections' front/rear votes; 0.5 when none
+    /// had any.
+    pub heading_confidence: f32,
+}
+
+/// Bound on one detection's front/rear log-odds, and on a track's sum of them.
+const VOTE_MAX: f64 = 3.0;
+const FACING_MAX: f64 = 12.0;
+
+/// A detection's front/rear vote as log-odds that it faces along its yaw.
+fn vote(heading_confidence: f32) -> f64 {
+    let c = f64::from(heading_confidence).clamp(1e-6, 1.0 - 1e-6);
+    if !c.is_finite() {
+        return 0.0;
+    }
+    (c / (1.0 - c)).ln().clamp(-VOTE_MAX, VOTE_MAX)
 }
 
 #[derive(Debug, Clone)]
@@ -149,6 +170,8 @@ struct State {
     hits: u32,
     streak: u32,
     misses: u32,
+    /// Log-odds that the vehicle faces along the state's heading.
+    facing: f64,
 }
 
 /// Counts of the tracker's inputs.
@@ -258,7 +281,15 @@ impl Tracker {
             match m {
                 Some(j) => {
                     self.used[*j] = true;
-                    t.kf.update(&detections[*j].bbox, &self.noise);
+                    let d = &detections[*j];
+                    let turned = t.kf.update(&d.bbox, &self.noise);
+                    let v = vote(d.heading_confidence);
+                    t.facing =
+                        (t.facing + if turned { -v } else { v }).clamp(-FACING_MAX, FACING_MAX);
+                    if t.facing < 0.0 {
+                        t.kf.turn();
+                        t.facing = -t.facing;
+                    }
                     t.hits += 1;
                     t.streak += 1;
                     t.misses = 0;
@@ -277,13 +308,19 @@ impl Tracker {
                 self.stats.bad_detections += 1;
                 continue;
             }
+            let mut kf = Kalman::new(&d.bbox, &self.noise);
+            let v = vote(d.heading_confidence);
+            if v < 0.0 {
+                kf.turn();
+            }
             self.tracks.push(State {
                 id: None,
-                kf: Kalman::new(&d.bbox, &self.noise),
+                kf,
                 age: 0,
                 hits: 1,
                 streak: 1,
                 misses: 0,
+                facing: v.abs(),
             });
         }
         self.tracks.retain(|t| t.misses <= cfg.max_age);
@@ -305,6 +342,7 @@ impl Tracker {
                     age: t.age,
                     hits: t.hits,
                     misses: t.misses,
+                    heading_confidence: (1.0 / (1.0 + (-t.facing).exp())) as f32,
                 });
             }
         }

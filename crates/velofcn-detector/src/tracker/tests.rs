@@ -8,6 +8,7 @@ fn det(x: f64, y: f64) -> Detection {
         count: 10,
         objectness: 1.0,
         num_points: 50,
+        heading_confidence: 0.5,
         class: DetectionClass::Vehicle,
     }
 }
@@ -92,4 +93,41 @@ fn config_is_validated() {
         ..Default::default()
     };
     assert!(Tracker::new(c).is_err());
+}
+
+#[test]
+fn the_front_rear_votes_turn_a_track_that_started_backwards() {
+    // A car driving along +x at 10 m/s (yaw 0). Its first detections come from a half-turn-ambiguous box (yaw pi,
+    // confidence 0.5): the track starts facing backwards, as AB3DMOT would keep it.
+    let at = |k: usize, yaw: f64, heading_confidence: f32| Detection {
+        bbox: Box3::new(Vector3::new(10.0 + k as f64, 0.0, -0.9), 4.2, 1.8, 1.5, yaw),
+        heading_confidence,
+        ..det(0.0, 0.0)
+    };
+    let pi = std::f64::consts::PI;
+    let mut t = Tracker::new(TrackerConfig::default()).unwrap();
+    for k in 0..3 {
+        t.update(&[at(k, pi, 0.5)], 0.1 * k as f64);
+    }
+    let yaw = |t: &Tracker| velofcn_geom::wrap_angle(t.tracks()[0].bbox.yaw);
+    assert!(
+        (yaw(&t).abs() - pi).abs() < 0.1,
+        "starts backwards: {}",
+        yaw(&t)
+    );
+    assert_eq!(t.tracks()[0].heading_confidence, 0.5);
+    // Unknown votes change nothing; then confident ones (yaw 0, 0.8) turn it within a frame.
+    t.update(&[at(3, 0.0, 0.5)], 0.3);
+    assert!((yaw(&t).abs() - pi).abs() < 0.1);
+    t.update(&[at(4, 0.0, 0.8)], 0.4);
+    assert!(yaw(&t).abs() < 0.1, "turned: {}", yaw(&t));
+    assert!(t.tracks()[0].heading_confidence > 0.75);
+    // A single confident vote the other way after several agreeing ones does not turn it back.
+    for k in 5..9 {
+        t.update(&[at(k, 0.0, 0.9)], 0.1 * k as f64);
+    }
+    t.update(&[at(9, pi, 0.9)], 0.9);
+    assert!(yaw(&t).abs() < 0.1);
+    // The velocity is along +x whatever the heading did.
+    assert!(t.tracks()[0].velocity.x > 5.0);
 }

@@ -51,6 +51,7 @@ pub fn clustered_candidates(
                 cell: out.len() as u32,
                 point: p,
                 objectness: 0.9,
+                flip: 0.5,
                 corners,
                 score: 0,
             });
@@ -69,6 +70,7 @@ pub fn clustered_candidates(
             cell: out.len() as u32,
             point: p,
             objectness: 0.6,
+            flip: 0.5,
             corners,
             score: 0,
         });

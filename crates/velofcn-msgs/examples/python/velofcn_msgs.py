@@ -6,7 +6,7 @@ crates/velofcn-msgs/tests/python_layout.rs runs `python3 velofcn_msgs.py` and co
 
 import ctypes
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 MAX_STAGES = 4
 MAX_DETECTIONS = 128
 MAX_TRACKS = 128
@@ -14,7 +14,7 @@ STAGE_NAMES = ["ingest", "infer", "detect", "spare"]
 # Point-map planes in storage order (velofcn_geom::Plane): plane p of a rows x cols map starts at
 # p * rows * cols floats.
 POINT_MAP_PLANES = ["d", "z", "x", "y", "intensity", "mask"]
-BOX_MAP_PLANES = 26
+BOX_MAP_PLANES = 28
 
 
 class StageStamp(ctypes.Structure):
@@ -70,7 +70,7 @@ class Detection(ctypes.Structure):
         ("yaw", ctypes.c_float),
         ("score", ctypes.c_float),
         ("support", ctypes.c_uint32),
-        ("reserved", ctypes.c_uint32),
+        ("heading_confidence", ctypes.c_float),
     ]
 
     @staticmethod

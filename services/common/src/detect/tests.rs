@@ -13,7 +13,9 @@ fn perfect_frame(seed: u64) -> (velofcn_sim::SimFrame, velofcn_geom::PointMap, V
     let mut labels = vec![CellLabel::Empty; n];
     let mut boxes = vec![0.0; BOX_MAP_PLANES * n];
     let mut owner = vec![0; n];
-    let (obj, code) = boxes.split_at_mut(2 * n);
+    let (obj, rest) = boxes.split_at_mut(2 * n);
+    let (code, heading) = rest.split_at_mut(24 * n);
+    heading.fill(0.5);
     let (cars, ignored) = truth(&frame);
     fill_targets(map.view(), &cars, &ignored, &mut labels, code, &mut owner).unwrap();
     for (k, l) in labels.iter().enumerate() {
@@ -108,10 +110,10 @@ fn a_box_map_of_other_dimensions_than_its_point_map_is_rejected() {
 #[test]
 fn messages_carry_the_library_boxes() {
     let b = Box3::new(nalgebra::Vector3::new(1.0, 2.0, 3.0), 4.0, 1.8, 1.5, 0.25);
-    let m = box_msg(&b, 7.5, 42);
+    let m = box_msg(&b, 7.5, 42, 0.875);
     assert_eq!(
         (m.x, m.y, m.z, m.length, m.width, m.height, m.yaw),
         (1.0, 2.0, 3.0, 4.0, 1.8, 1.5, 0.25)
     );
-    assert_eq!((m.score, m.support), (7.5, 42));
+    assert_eq!((m.score, m.support, m.heading_confidence), (7.5, 42, 0.875));
 }

@@ -232,7 +232,7 @@ fn train(batch: usize, threads: usize, iters: usize) -> Res<()> {
     let input: Vec<f32> = (0..batch).flat_map(|_| one.iter().copied()).collect();
     let p = par(threads);
     let mut g_obj = vec![0.0; batch * 2 * H * W];
-    let mut g_box = vec![0.0; batch * 24 * H * W];
+    let mut g_box = vec![0.0; batch * fcn.config().deconv6b.out_channels * H * W];
     let mut times = Vec::new();
     for i in 0..=iters {
         let t = Instant::now();
