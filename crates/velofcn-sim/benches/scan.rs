@@ -36,9 +36,9 @@ fn main() {
         world.scene_at(0.0, &mut scene);
         scenes.push(scene);
     }
-    // The ideal sensor (the default) and the calibrated HDL-64E S2 (per-laser rays).
+    // The ideal sensor and the calibrated HDL-64E S2 (per-laser rays, the default).
     for (name, sensor) in [
-        ("ideal", cfg.sensor.clone()),
+        ("ideal", SensorConfig::ideal()),
         ("calibrated HDL-64E S2", SensorConfig::hdl64e_s2()),
     ] {
         let mut caster = Caster::new(&sensor);

@@ -51,9 +51,10 @@ pub struct SensorConfig {
     /// empty band at the bottom of the point map). `None`: nothing blocks.
     pub ego_body: Option<EgoBody>,
     /// Per-laser geometry: each laser's azimuth and elevation corrections, the offset of its origin and its
-    /// distance bias ([`crate::lasers`]; [`SensorConfig::hdl64e_s2`] gives a real unit's). `None` (the
-    /// default): an ideal sensor, one laser at each of `elevations_deg`, all from the origin. When given, it
-    /// alone sets the lasers and `elevations_deg` is not used.
+    /// distance bias ([`crate::lasers`]). The default is a real HDL-64E S2's ([`HDL64E_S2_LASERS`]), with
+    /// `elevations_deg` their elevations, ascending; the two must agree. `None` or an empty list (`lasers = []`
+    /// in a file): an ideal sensor, one laser at each of `elevations_deg`, all from the origin
+    /// ([`SensorConfig::ideal`]).
     pub lasers: Option<Vec<LaserGeometry>>,
 }
 
@@ -70,11 +71,12 @@ pub struct EgoBody {
 
 impl EgoBody {
     /// KITTI's car under its HDL-64E, fitted to the lowest laser seen in 33 real scans (13 training, 20 testing):
-    /// about -20.1 degrees straight ahead (the hood ends 2.0 m ahead, 0.75 m below the sensor), -17.7 degrees
+    /// about -20.1 degrees straight ahead (the hood ends 2.0 m ahead, 0.75 m below the lower block's lasers,
+    /// whose origins sit about 0.11 m above the sensor origin in the default calibration), -17.7 degrees
     /// behind (the trunk ends 2.3 m behind) and none blocked to the sides (the body is 1.8 m wide).
     pub const KITTI: EgoBody = EgoBody {
         min: [-2.3, -0.9, -1.5],
-        max: [2.04, 0.9, -0.75],
+        max: [2.04, 0.9, -0.64],
     };
 
     /// The body as the caster's own shape: an unrotated prism.
@@ -121,7 +123,6 @@ impl EgoBody {
 impl Default for SensorConfig {
     fn default() -> Self {
         Self {
-            elevations_deg: HDL64E_ELEVATIONS_DEG.to_vec(),
             firings_per_turn: 2083,
             height: 1.73,
             max_range: 120.0,
@@ -130,30 +131,47 @@ impl Default for SensorConfig {
             detect_range: 210.0,
             signal_noise: 0.35,
             ego_body: Some(EgoBody::KITTI),
-            lasers: None,
+            lasers: Some(HDL64E_S2_LASERS.to_vec()),
+            elevations_deg: s2_elevations(),
         }
     }
 }
 
+/// The elevations of [`HDL64E_S2_LASERS`], degrees, ascending.
+fn s2_elevations() -> Vec<f64> {
+    let mut e: Vec<f64> = HDL64E_S2_LASERS.iter().map(|l| l.vert_deg).collect();
+    e.sort_by(f64::total_cmp);
+    e
+}
+
 impl SensorConfig {
-    /// The default sensor with the calibrated lasers of a real HDL-64E S2 ([`HDL64E_S2_LASERS`]: per-laser
-    /// azimuth and elevation corrections, origin offsets, distance biases); `elevations_deg` holds their
-    /// elevations, ascending, for readers that want the rows.
+    /// The default sensor: the calibrated lasers of a real HDL-64E S2 ([`HDL64E_S2_LASERS`]: per-laser azimuth
+    /// and elevation corrections, origin offsets, distance biases); `elevations_deg` holds their elevations,
+    /// ascending, for readers that want the rows.
     pub fn hdl64e_s2() -> Self {
-        let mut elevations_deg: Vec<f64> = HDL64E_S2_LASERS.iter().map(|l| l.vert_deg).collect();
-        elevations_deg.sort_by(f64::total_cmp);
+        Self::default()
+    }
+
+    /// The default sensor made ideal: the 64 lasers at [`HDL64E_ELEVATIONS_DEG`] (the sensor facts sheet), all
+    /// from the origin, on the column grid, with no corrections.
+    pub fn ideal() -> Self {
         Self {
-            elevations_deg,
-            lasers: Some(HDL64E_S2_LASERS.to_vec()),
+            elevations_deg: HDL64E_ELEVATIONS_DEG.to_vec(),
+            lasers: None,
             ..Self::default()
         }
+    }
+
+    /// Whether the lasers have their own geometry (a non-empty `lasers`).
+    pub fn is_calibrated(&self) -> bool {
+        self.lasers.as_ref().is_some_and(|l| !l.is_empty())
     }
 
     /// The lasers the caster fires: `lasers`, or for an ideal sensor [`ideal_lasers`] of `elevations_deg`.
     pub fn laser_geometry(&self) -> Vec<LaserGeometry> {
         match &self.lasers {
-            Some(l) => l.clone(),
-            None => ideal_lasers(&self.elevations_deg),
+            Some(l) if !l.is_empty() => l.clone(),
+            _ => ideal_lasers(&self.elevations_deg),
         }
     }
 }
@@ -280,18 +298,20 @@ mod tests {
     #[test]
     fn the_kitti_body_blocks_the_low_rays_ahead_and_behind_only() {
         let b = EgoBody::KITTI;
+        // Seen from a lower-block laser's origin, 0.11 m above the sensor origin.
+        let blocks = |dir| b.blocks_from([0.0, 0.0, 0.11], dir);
         // Ahead: the hood ends 2.04 m out, 0.75 m down (atan = 20.2 degrees).
-        assert!(b.blocks(ray(0.0, -24.71)));
-        assert!(b.blocks(ray(0.0, -20.69)));
-        assert!(!b.blocks(ray(0.0, -19.67)));
+        assert!(blocks(ray(0.0, -24.71)));
+        assert!(blocks(ray(0.0, -20.69)));
+        assert!(!blocks(ray(0.0, -19.67)));
         // Behind: 2.3 m back (18.1 degrees).
-        assert!(b.blocks(ray(180.0, -18.56)));
-        assert!(!b.blocks(ray(180.0, -17.63)));
+        assert!(blocks(ray(180.0, -18.56)));
+        assert!(!blocks(ray(180.0, -17.63)));
         // To the side the lowest laser passes over the 0.9 m half-width.
-        assert!(!b.blocks(ray(90.0, -24.71)));
-        assert!(!b.blocks(ray(-45.0, -24.71)));
+        assert!(!blocks(ray(90.0, -24.71)));
+        assert!(!blocks(ray(-45.0, -24.71)));
         // Upward and level rays never meet it.
-        assert!(!b.blocks(ray(0.0, 2.0)));
-        assert!(!b.blocks(ray(0.0, 0.0)));
+        assert!(!blocks(ray(0.0, 2.0)));
+        assert!(!blocks(ray(0.0, 0.0)));
     }
 }

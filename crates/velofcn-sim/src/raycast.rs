@@ -212,7 +212,7 @@ impl Caster {
         let n = cfg.firings_per_turn.max(1);
         let cols: Vec<[f64; 3]> = (0..n)
             .map(|c| {
-                let a = if cfg.lasers.is_some() {
+                let a = if cfg.is_calibrated() {
                     encoder_to_azimuth(column_encoder_azimuth(c, n))
                 } else {
                     -PI + (c as f64 + 0.5) * TAU / n as f64

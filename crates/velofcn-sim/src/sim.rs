@@ -91,8 +91,16 @@ fn validate(cfg: &SimConfig) -> Result<(), SimError> {
         "must be in (0, 10) metres",
     )?;
     check(s.max_range > 1.0, "sensor.max_range", "must exceed 1 metre")?;
-    if let Some(lasers) = &s.lasers {
+    if let Some(lasers) = s.lasers.as_ref().filter(|l| !l.is_empty()) {
         crate::lasers::validate(lasers)?;
+        let mut own: Vec<f64> = lasers.iter().map(|l| l.vert_deg).collect();
+        own.sort_by(f64::total_cmp);
+        check(
+            own.len() == e.len() && own.iter().zip(e).all(|(a, b)| (a - b).abs() < 1e-9),
+            "sensor.elevations_deg",
+            "differs from the elevations of sensor.lasers: give `lasers = []` for an ideal sensor at \
+             elevations_deg, or leave elevations_deg out",
+        )?;
     }
     if let Some(b) = &s.ego_body {
         let ordered =

@@ -169,8 +169,23 @@ fn calibrated_simulator_is_deterministic_and_validated() {
             .collect::<Vec<u8>>()
     };
     assert_eq!(bytes(&a), bytes(&b));
-    let ideal = Simulator::new(SimConfig::default(), 9).unwrap().frame(2);
+    let ideal = SimConfig {
+        sensor: SensorConfig::ideal(),
+        ..SimConfig::default()
+    };
+    let ideal = Simulator::new(ideal, 9).unwrap().frame(2);
     assert_ne!(bytes(&a), bytes(&ideal));
+    // Elevations that disagree with the lasers are an error naming the field; `lasers = []` is the ideal sensor.
+    let mut mixed = cfg.clone();
+    mixed.sensor.elevations_deg = velofcn_sim::HDL64E_ELEVATIONS_DEG.to_vec();
+    let err = Simulator::new(mixed.clone(), 1)
+        .err()
+        .expect("mixed elevations are an error")
+        .to_string();
+    assert!(err.contains("sensor.elevations_deg"), "{err}");
+    mixed.sensor.lasers = Some(Vec::new());
+    assert!(!mixed.sensor.is_calibrated());
+    assert!(bytes(&Simulator::new(mixed, 9).unwrap().frame(2)) == bytes(&ideal));
     let mut bad = cfg.clone();
     if let Some(l) = bad.sensor.lasers.as_mut() {
         l[3].id = l[4].id;
@@ -249,7 +264,7 @@ fn culled_casting_equals_brute_force() {
         prims,
         objects: Vec::new(),
     };
-    for mut sensor in [SensorConfig::hdl64e_s2(), SensorConfig::default()] {
+    for mut sensor in [SensorConfig::hdl64e_s2(), SensorConfig::ideal()] {
         sensor.firings_per_turn = 720;
         sensor.range_noise_sd = 0.0;
         sensor.dropout = 0.0;
@@ -268,7 +283,7 @@ fn culled_casting_equals_brute_force() {
         let n = sensor.firings_per_turn;
         let mut hits = [0usize; 2];
         for c in 0..n {
-            let a = if sensor.lasers.is_some() {
+            let a = if sensor.is_calibrated() {
                 encoder_to_azimuth(caster.encoder_azimuth(c))
             } else {
                 -PI + (c as f64 + 0.5) * TAU / n as f64

@@ -399,9 +399,11 @@ fn the_ego_body_empties_the_lowest_rows_ahead_as_in_kitti() {
     };
     // Straight ahead the real scans' lowest return is at about -20.1 degrees: the hood takes the rest.
     assert!(lowest(&with, 0.0) > -20.3, "{}", lowest(&with, 0.0));
-    assert!(lowest(&without, 0.0) < -24.0, "{}", lowest(&without, 0.0));
+    // Without the body the lowest laser (-24.85 degrees, its origin 0.105 m above the sensor's) lands on the
+    // ground about 4 m out, seen from the sensor origin at about -23.6 degrees.
+    assert!(lowest(&without, 0.0) < -23.0, "{}", lowest(&without, 0.0));
     // To the sides every laser still reaches the ground.
-    assert!(lowest(&with, 90.0) < -24.0, "{}", lowest(&with, 90.0));
+    assert!(lowest(&with, 90.0) < -23.0, "{}", lowest(&with, 90.0));
     assert!(with.len() < without.len());
     // An ego body around the sensor is refused.
     let mut bad = SimConfig::default();

@@ -49,8 +49,12 @@ fn bench(c: &mut Criterion) {
         .into_iter()
         .map(|p| p.to_vec())
         .collect();
-    // one turn of the simulator's default street (its column 0 sits at Velodyne azimuth 0 for 2083 columns)
-    let cfg = velofcn_sim::SimConfig::default();
+    // one turn of the simulator's default street with the ideal sensor (its column 0 sits at Velodyne azimuth 0
+    // for 2083 columns)
+    let cfg = velofcn_sim::SimConfig {
+        sensor: velofcn_sim::SensorConfig::ideal(),
+        ..Default::default()
+    };
     let columns = cfg.sensor.firings_per_turn;
     let ideal_calib = ideal::hdl64_calibration(&velofcn_sim::HDL64E_ELEVATIONS_DEG).unwrap();
     let points = velofcn_sim::Simulator::new(cfg, 1).unwrap().frame(0).points;

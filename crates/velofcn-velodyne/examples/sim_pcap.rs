@@ -23,7 +23,11 @@ fn main() -> Result<(), Box<dyn Error>> {
     let seed: u64 = args.next().map_or(Ok(1), |s| s.parse())?;
     std::fs::create_dir_all(&out)?;
 
-    let cfg = SimConfig::default();
+    // The ideal sensor: its points map back onto the ideal calibration's columns and lasers.
+    let cfg = SimConfig {
+        sensor: velofcn_sim::SensorConfig::ideal(),
+        ..SimConfig::default()
+    };
     let columns = cfg.sensor.firings_per_turn;
     // the simulator casts column c at -180 + (c + 0.5) * step deg counter-clockwise; Velodyne azimuths run
     // clockwise, so its columns sit at multiples of the step from this one

@@ -26,10 +26,14 @@ fn first_column_deg(columns: usize) -> f64 {
     if f >= step / 2.0 { f - step } else { f }
 }
 
-/// The simulator's config: its default street, with the range limit and the detection range raised past what
-/// the 16-bit distance count carries, so that some returns cannot be encoded.
+/// The simulator's config: its default street seen by the ideal sensor (the calibrated one has its own round
+/// trip in velofcn-sim), with the range limit and the detection range raised past what the 16-bit distance
+/// count carries, so that some returns cannot be encoded.
 fn config() -> SimConfig {
-    let mut cfg = SimConfig::default();
+    let mut cfg = SimConfig {
+        sensor: velofcn_sim::SensorConfig::ideal(),
+        ..SimConfig::default()
+    };
     cfg.sensor.max_range = 200.0;
     cfg.sensor.detect_range = 900.0;
     cfg
