@@ -43,9 +43,9 @@ pub struct InspectArgs {
 }
 
 /// The d channel's colour scale: log-spaced from this range (darkest) ...
-const D_NEAR_M: f64 = 2.0;
+pub(crate) const D_NEAR_M: f64 = 2.0;
 /// ... to this one (brightest) and beyond.
-const D_FAR_M: f64 = 80.0;
+pub(crate) const D_FAR_M: f64 = 80.0;
 
 fn parse_scale(s: &str) -> std::result::Result<(usize, usize), String> {
     let (a, b) = s.split_once(',').ok_or("expected SX,SY such as 2,5")?;

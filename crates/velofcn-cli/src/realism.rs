@@ -5,7 +5,9 @@ use clap::Args as ClapArgs;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::io::Write;
 use std::path::{Path, PathBuf};
+use velofcn_eval::plot::{MapPanel, maps_png};
 use velofcn_eval::realism::{RealismReport, TreeStats, format_table, measure_tree, write_report};
+use velofcn_geom::{Plane, Projector, ProjectorConfig};
 
 /// Arguments of `velofcn realism`.
 #[derive(ClapArgs, Debug)]
@@ -44,7 +46,9 @@ use velofcn_eval::realism::{RealismReport, TreeStats, format_table, measure_tree
         without a label file skip the car statistics (the output says so). The command prints a table \
         (statistic, real summary, sim summary, distance, verdict), writes OUT/realism.json with every number \
         (both trees' profiles, histograms, per-car and per-frame values, and the comparison) and draws \
-        OUT/realism.png, one panel per statistic, real in blue and simulated in orange.",
+        OUT/realism.png, one panel per statistic, real in blue and simulated in orange, and OUT/realism-maps.png: \
+        the d channel of the first real scan above the first simulated one, at the same size and in the same \
+        colours as `velofcn inspect` draws it.",
     after_help = "Examples:\n  \
         velofcn simulate --out /tmp/s1 --frames 20 --seed 3\n  \
         velofcn realism --real ../shared/data/kitti/training --sim /tmp/s1/training --out /tmp/realism\n  \
@@ -109,8 +113,56 @@ pub fn realism(args: &Args, out: &mut impl Write) -> Result<RealismReport> {
         }
     }
     let (json, png) = write_report(&args.out, &report)?;
-    writeln!(out, "\nwrote {} and {}", json.display(), png.display())?;
+    let maps = args.out.join("realism-maps.png");
+    draw_maps(&args.real, &args.sim, &maps)?;
+    writeln!(
+        out,
+        "\nwrote {}, {} and {}",
+        json.display(),
+        png.display(),
+        maps.display()
+    )?;
     Ok(report)
+}
+
+/// Draws the d channel of each tree's first scan, the real one above the simulated one.
+fn draw_maps(real: &Path, sim: &Path, out: &Path) -> Result<()> {
+    let projector = Projector::new(ProjectorConfig::default())?;
+    let (rows, cols) = (projector.rows(), projector.cols());
+    let mut maps = Vec::new();
+    for (which, root) in [("real", real), ("sim", sim)] {
+        let scans = velofcn_kitti::velodyne_scans(root)
+            .with_context(|| format!("listing the {which} tree {}", root.display()))?;
+        let Some(first) = scans.first() else {
+            anyhow::bail!("the {which} tree {} has no .bin scan", root.display());
+        };
+        let points = velofcn_kitti::read_velodyne(first)
+            .with_context(|| format!("reading {}", first.display()))?;
+        let (map, _) = projector.project(&points);
+        let view = map.view();
+        let log_d: Vec<f32> = view
+            .plane(Plane::D)
+            .iter()
+            .map(|d| d.max(1e-3).ln())
+            .collect();
+        let name = first.file_stem().map(|s| s.to_string_lossy().into_owned());
+        let caption = format!("{which} {}", name.unwrap_or_default());
+        maps.push((caption, log_d, view.plane(Plane::Mask).to_vec()));
+    }
+    let panels: Vec<MapPanel<'_>> = maps
+        .iter()
+        .map(|(caption, values, mask)| MapPanel {
+            caption,
+            rows,
+            cols,
+            values,
+            mask,
+        })
+        .collect();
+    let (near, far) = (crate::inspect::D_NEAR_M.ln(), crate::inspect::D_FAR_M.ln());
+    maps_png(out, &panels, near, far, (2, 5))
+        .with_context(|| format!("writing {}", out.display()))?;
+    Ok(())
 }
 
 /// Runs `velofcn realism`.
@@ -153,6 +205,13 @@ mod tests {
             "{text}"
         );
         assert!(out.join("realism.json").is_file() && out.join("realism.png").is_file());
+        // The two maps one above the other: 64 rows x 5 px each, 8 px apart, 512 columns x 2 px.
+        let maps = std::fs::read(out.join("realism-maps.png")).unwrap();
+        let (w, h) = (
+            u32::from_be_bytes(maps[16..20].try_into().unwrap()),
+            u32::from_be_bytes(maps[20..24].try_into().unwrap()),
+        );
+        assert_eq!((w, h), (1024, 2 * 320 + 8));
         std::fs::remove_dir_all(&out).unwrap();
     }
 

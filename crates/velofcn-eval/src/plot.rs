@@ -145,6 +145,21 @@ pub fn pr_curve_png(path: &Path, title: &str, curves: &[PrCurve<'_>]) -> Result<
     c.save_png(path)
 }
 
+/// One map of [`maps_png`]: `rows x cols` cells of `values`, empty where `mask` is 0, with a caption.
+#[derive(Debug, Clone, Copy)]
+pub struct MapPanel<'a> {
+    /// Drawn in white on black at the panel's top left (nothing when empty).
+    pub caption: &'a str,
+    /// Map rows.
+    pub rows: usize,
+    /// Map columns.
+    pub cols: usize,
+    /// `rows * cols` values, row-major.
+    pub values: &'a [f32],
+    /// `rows * cols` flags; 0 = empty (black).
+    pub mask: &'a [f32],
+}
+
 /// Draws a `rows x cols` map (panels a and b of Fig. 1): cell `k` gets `ramp((values[k] - lo) / (hi - lo))`,
 /// reversed when `hi < lo`, black where `mask[k] == 0`; each cell is `sx x sy` pixels; `caption` (if not empty)
 /// in white on black at the top left.
@@ -158,31 +173,67 @@ pub fn map_png(
     mask: &[f32],
     lo: f64,
     hi: f64,
+    scale: (usize, usize),
+) -> Result<(), EvalError> {
+    let panel = MapPanel {
+        caption,
+        rows,
+        cols,
+        values,
+        mask,
+    };
+    maps_png(path, &[panel], lo, hi, scale)
+}
+
+/// Draws maps one above the other, 8 grey pixels apart, at the same scale and in the same colours as
+/// [`map_png`] (e.g. a real scan above a simulated one). The picture is as wide as the widest map.
+pub fn maps_png(
+    path: &Path,
+    panels: &[MapPanel<'_>],
+    lo: f64,
+    hi: f64,
     (sx, sy): (usize, usize),
 ) -> Result<(), EvalError> {
-    for (what, got) in [("map values", values.len()), ("map mask", mask.len())] {
-        if got != rows * cols {
-            return Err(EvalError::Size {
-                what,
-                expected: rows * cols,
-                got,
-            });
-        }
-    }
-    let mut c = Canvas::new(cols * sx, rows * sy, [0, 0, 0]);
-    for r in 0..rows {
-        for q in 0..cols {
-            let k = r * cols + q;
-            if mask[k] == 0.0 {
-                continue;
+    const GAP: usize = 8;
+    for p in panels {
+        for (what, got) in [("map values", p.values.len()), ("map mask", p.mask.len())] {
+            if got != p.rows * p.cols {
+                return Err(EvalError::Size {
+                    what,
+                    expected: p.rows * p.cols,
+                    got,
+                });
             }
-            let color = ramp((f64::from(values[k]) - lo) / (hi - lo));
-            let (x, y) = ((q * sx) as i64, (r * sy) as i64);
-            c.fill_rect(x, y, x + sx as i64, y + sy as i64, color);
         }
     }
-    if !caption.is_empty() {
-        c.label(6, 6, caption, 1, WHITE, [0, 0, 0]);
+    let width = panels.iter().map(|p| p.cols * sx).max().unwrap_or(1).max(1);
+    let height =
+        panels.iter().map(|p| p.rows * sy).sum::<usize>() + GAP * panels.len().saturating_sub(1);
+    let mut c = Canvas::new(width, height.max(1), [96, 96, 96]);
+    let mut top = 0usize;
+    for p in panels {
+        c.fill_rect(
+            0,
+            top as i64,
+            width as i64,
+            (top + p.rows * sy) as i64,
+            [0, 0, 0],
+        );
+        for r in 0..p.rows {
+            for q in 0..p.cols {
+                let k = r * p.cols + q;
+                if p.mask[k] == 0.0 {
+                    continue;
+                }
+                let color = ramp((f64::from(p.values[k]) - lo) / (hi - lo));
+                let (x, y) = ((q * sx) as i64, (top + r * sy) as i64);
+                c.fill_rect(x, y, x + sx as i64, y + sy as i64, color);
+            }
+        }
+        if !p.caption.is_empty() {
+            c.label(6, top as i64 + 6, p.caption, 1, WHITE, [0, 0, 0]);
+        }
+        top += p.rows * sy + GAP;
     }
     c.save_png(path)
 }
