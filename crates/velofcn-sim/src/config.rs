@@ -71,12 +71,14 @@ pub struct EgoBody {
 
 impl EgoBody {
     /// KITTI's car under its HDL-64E, fitted to the lowest laser seen in 33 real scans (13 training, 20 testing):
-    /// about -20.1 degrees straight ahead (the hood ends 2.0 m ahead, 0.75 m below the lower block's lasers,
-    /// whose origins sit about 0.11 m above the sensor origin in the default calibration), -17.7 degrees
-    /// behind (the trunk ends 2.3 m behind) and none blocked to the sides (the body is 1.8 m wide).
+    /// about -20.1 degrees straight ahead (the hood ends 2.0 m ahead, 0.75 m below the sensor), -17.7 degrees
+    /// behind (the trunk ends 2.3 m behind) and none blocked to the sides (the body is 1.8 m wide). With the
+    /// calibrated lasers, whose origins sit 0.11-0.21 m above the sensor origin, the lowest return ahead is
+    /// about -21.4 degrees; raising the hood by 0.11 m would bring it to -20.1 there but deepens the shadow over
+    /// the other columns (`velofcn realism`: 5.2 rows from the real one instead of 2.9), so the fit is kept.
     pub const KITTI: EgoBody = EgoBody {
         min: [-2.3, -0.9, -1.5],
-        max: [2.04, 0.9, -0.64],
+        max: [2.04, 0.9, -0.75],
     };
 
     /// The body as the caster's own shape: an unrotated prism.
@@ -298,8 +300,7 @@ mod tests {
     #[test]
     fn the_kitti_body_blocks_the_low_rays_ahead_and_behind_only() {
         let b = EgoBody::KITTI;
-        // Seen from a lower-block laser's origin, 0.11 m above the sensor origin.
-        let blocks = |dir| b.blocks_from([0.0, 0.0, 0.11], dir);
+        let blocks = |dir| b.blocks(dir);
         // Ahead: the hood ends 2.04 m out, 0.75 m down (atan = 20.2 degrees).
         assert!(blocks(ray(0.0, -24.71)));
         assert!(blocks(ray(0.0, -20.69)));

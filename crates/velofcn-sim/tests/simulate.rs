@@ -397,8 +397,9 @@ fn the_ego_body_empties_the_lowest_rows_ahead_as_in_kitti() {
             .into_iter()
             .fold(f64::INFINITY, f64::min)
     };
-    // Straight ahead the real scans' lowest return is at about -20.1 degrees: the hood takes the rest.
-    assert!(lowest(&with, 0.0) > -20.3, "{}", lowest(&with, 0.0));
+    // Straight ahead the real scans' lowest return is at about -20.1 degrees: the hood takes the rest (with the
+    // calibrated lasers, whose origins sit above the sensor's, the lowest one ahead is at about -21.4).
+    assert!(lowest(&with, 0.0) > -21.6, "{}", lowest(&with, 0.0));
     // Without the body the lowest laser (-24.85 degrees, its origin 0.105 m above the sensor's) lands on the
     // ground about 4 m out, seen from the sensor origin at about -23.6 degrees.
     assert!(lowest(&without, 0.0) < -23.0, "{}", lowest(&without, 0.0));
