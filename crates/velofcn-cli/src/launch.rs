@@ -1,8 +1,10 @@
 //! `velofcn launch [config]`: starts ingest, infer and detect as separate processes, forwards
-//! Ctrl-C, and restarts a process that dies (policy in `[launch]`).
+//! Ctrl-C, and restarts a process that dies (policy in `[launch]`): after a pause that doubles
+//! with each failed start, giving up after `max_failed_starts` of them in a row, each death
+//! logged with the stage's own last error (its stderr is forwarded and its tail kept).
 
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, ExitStatus};
+use std::process::{Child, Command, ExitStatus, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
@@ -10,12 +12,27 @@ use anyhow::{Context, Result, bail};
 use velofcn_config::{Overrides, PipelineConfig, RestartPolicy};
 use velofcn_trace::process::{SIGINT, signal};
 
+pub use crate::launch_restart::{EXIT_CRASH_LOOP, EXIT_GAVE_UP, GaveUp};
+use crate::launch_restart::{StderrTail, restart_delay};
+
 /// Start the pipeline's three processes and supervise them.
 #[derive(Debug, Clone, clap::Args)]
 #[command(
     after_help = "The model (`[model] path`, or --model) must be a trained model: a missing or corrupt file is \
 an error. To run on untrained weights (detections are not meaningful), set `untrained = true` in the config's \
-[model] table."
+[model] table.
+
+A process that dies is restarted (`[launch] restart = \"always\"`), its own last error in the log. A run shorter \
+than `healthy_after_ms` is a failed start: the pause before the next start doubles from `restart_delay_ms` up to \
+`restart_delay_max_ms`, and after `max_failed_starts` failed starts in a row launch gives up. A process that ran \
+longer is restarted after `restart_delay_ms`.
+
+Exit status:
+  0  stopped by Ctrl-C or SIGTERM, or ingest finished its frames (`--frames`)
+  1  an error before the stages run (config, model, a missing service binary)
+  2  a command-line error
+  3  a stage failed `max_failed_starts` starts in a row (a crash loop)
+  4  a stage died under `restart = \"never\"` or past `max_restarts`"
 )]
 pub struct Args {
     /// Pipeline config (the working folder's, else the installation's).
@@ -38,6 +55,14 @@ struct Proc {
     generation: u32,
     restarts: u32,
     finished: bool,
+    /// When the running child started.
+    started: Instant,
+    /// Failed starts in a row (runs shorter than `healthy_after_ms`).
+    failed_starts: u32,
+    /// When the dead process is due to start again.
+    restart_at: Option<Instant>,
+    /// The running child's stderr.
+    stderr: Option<StderrTail>,
 }
 
 /// A running pipeline.
@@ -96,6 +121,10 @@ impl Launcher {
                     generation: 0,
                     restarts: 0,
                     finished: false,
+                    started: Instant::now(),
+                    failed_starts: 0,
+                    restart_at: None,
+                    stderr: None,
                 })
                 .collect(),
             bin_dir,
@@ -116,11 +145,14 @@ impl Launcher {
     fn spawn(&mut self, i: usize) -> Result<()> {
         let p = &mut self.procs[i];
         let exe = self.bin_dir.join(format!("velofcn-{}", p.name));
-        let child = Command::new(&exe)
+        let mut child = Command::new(&exe)
             .args(&self.args)
             .args(["--generation", &p.generation.to_string()])
+            .stderr(Stdio::piped())
             .spawn()
             .with_context(|| format!("starting {} (build it with `cargo build`)", exe.display()))?;
+        p.stderr = child.stderr.take().map(StderrTail::capture);
+        p.started = Instant::now();
         tracing::info!(
             process = p.name,
             pid = child.id(),
@@ -139,12 +171,22 @@ impl Launcher {
             .collect()
     }
 
-    /// Checks the processes once: reports a death and restarts per policy. Returns `false`
-    /// when the pipeline is over (ingest finished its frames, or a process died under
-    /// `restart = "never"` / past `max_restarts`).
+    /// Checks the processes once: reports a death (with the stage's last error), schedules its
+    /// restart per policy, and starts a process whose pause is over. Never sleeps. Returns
+    /// `false` when the pipeline is over (ingest finished its frames); an error ([`GaveUp`])
+    /// when a process died under `restart = "never"`, past `max_restarts` or after
+    /// `max_failed_starts` failed starts in a row.
     pub fn poll(&mut self) -> Result<bool> {
         let policy = self.config.launch.clone();
         for i in 0..self.procs.len() {
+            if self.procs[i]
+                .restart_at
+                .is_some_and(|t| Instant::now() >= t)
+            {
+                self.procs[i].restart_at = None;
+                self.spawn(i)?;
+                continue;
+            }
             let status: Option<ExitStatus> = match self.procs[i].child.as_mut() {
                 Some(c) => c.try_wait()?,
                 None => None,
@@ -152,6 +194,10 @@ impl Launcher {
             let Some(status) = status else { continue };
             let p = &mut self.procs[i];
             p.child = None;
+            let error = p.stderr.take().and_then(|mut t| {
+                t.finish(Duration::from_millis(500));
+                t.last_error()
+            });
             if status.success() {
                 tracing::info!(process = p.name, "exited normally");
                 p.finished = true;
@@ -160,14 +206,63 @@ impl Launcher {
                 }
                 continue;
             }
-            tracing::error!(process = p.name, %status, restarts = p.restarts, "process died");
-            if policy.restart == RestartPolicy::Never || p.restarts >= policy.max_restarts {
-                bail!("{} died ({status}); restart policy gives up", p.name);
+            let ran = p.started.elapsed();
+            if ran >= Duration::from_millis(policy.healthy_after_ms) {
+                p.failed_starts = 0;
+            } else {
+                p.failed_starts += 1;
             }
+            let error = error.unwrap_or_else(|| "(nothing on its stderr)".into());
+            tracing::error!(
+                process = p.name,
+                %status,
+                ran_ms = ran.as_millis() as u64,
+                failed_starts = p.failed_starts,
+                restarts = p.restarts,
+                "process died: {error}"
+            );
+            let give_up = |code, why: String| {
+                Err(GaveUp {
+                    code,
+                    message: format!(
+                        "{} died ({status}); {why}; its last error: {}",
+                        p.name,
+                        error.strip_prefix("Error: ").unwrap_or(&error)
+                    ),
+                }
+                .into())
+            };
+            if policy.restart == RestartPolicy::Never {
+                return give_up(EXIT_GAVE_UP, "restart = \"never\"".into());
+            }
+            if p.failed_starts >= policy.max_failed_starts {
+                return give_up(
+                    EXIT_CRASH_LOOP,
+                    format!(
+                        "it failed {} starts in a row (each ran under healthy_after_ms = {}), launch gives up",
+                        p.failed_starts, policy.healthy_after_ms
+                    ),
+                );
+            }
+            if p.restarts >= policy.max_restarts {
+                return give_up(
+                    EXIT_GAVE_UP,
+                    format!(
+                        "max_restarts = {} reached, launch gives up",
+                        policy.max_restarts
+                    ),
+                );
+            }
+            let delay = restart_delay(&policy, p.failed_starts);
             p.restarts += 1;
             p.generation += 1;
-            std::thread::sleep(Duration::from_millis(policy.restart_delay_ms));
-            self.spawn(i)?;
+            p.restart_at = Some(Instant::now() + delay);
+            tracing::warn!(
+                process = p.name,
+                delay_ms = delay.as_millis() as u64,
+                generation = p.generation,
+                "restarting after a pause"
+            );
         }
         Ok(true)
     }
@@ -201,6 +296,8 @@ impl Launcher {
         }
         let deadline = Instant::now() + Duration::from_millis(self.config.launch.stop_timeout_ms);
         for p in &mut self.procs {
+            p.restart_at = None;
+            p.stderr = None;
             if let Some(mut c) = p.child.take() {
                 loop {
                     match c.try_wait() {

@@ -11,6 +11,7 @@ mod decode;
 mod demo;
 mod eval;
 mod launch;
+mod launch_restart;
 mod profile;
 mod realism;
 mod train;
@@ -57,7 +58,11 @@ fn main() -> std::process::ExitCode {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("{}", report(&e));
-            std::process::ExitCode::FAILURE
+            // `velofcn launch` giving up on a stage has its own status (its --help lists them).
+            match e.downcast_ref::<launch::GaveUp>() {
+                Some(g) => std::process::ExitCode::from(g.code),
+                None => std::process::ExitCode::FAILURE,
+            }
         }
     }
 }

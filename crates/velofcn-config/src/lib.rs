@@ -112,16 +112,28 @@ pub enum RestartPolicy {
     Never,
 }
 
-/// `[launch]`
+/// `[launch]`: how `velofcn launch` restarts a process that dies.
+///
+/// A run shorter than `healthy_after_ms` is a failed start. After a failed start the pause
+/// before the next start doubles, from `restart_delay_ms` up to `restart_delay_max_ms`; after
+/// `max_failed_starts` failed starts in a row the launcher gives up (exit status 3). A process
+/// that ran at least `healthy_after_ms` before it died is restarted after `restart_delay_ms`,
+/// its count of failed starts back at zero.
 #[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct LaunchConfig {
     /// Restart policy.
     pub restart: RestartPolicy,
-    /// Restarts per process before giving up.
+    /// Restarts per process, over the launcher's life, before giving up.
     pub max_restarts: u32,
-    /// Pause before a restart, milliseconds.
+    /// Pause before a restart, milliseconds; it doubles after each failed start.
     pub restart_delay_ms: u64,
+    /// The longest pause before a restart, milliseconds.
+    pub restart_delay_max_ms: u64,
+    /// Failed starts of one process in a row after which the launcher gives up.
+    pub max_failed_starts: u32,
+    /// A process that ran this long before it died did not fail to start, milliseconds.
+    pub healthy_after_ms: u64,
     /// How long a stop waits for a process after SIGINT before SIGKILL, milliseconds.
     pub stop_timeout_ms: u64,
 }
@@ -132,6 +144,9 @@ impl Default for LaunchConfig {
             restart: RestartPolicy::Always,
             max_restarts: 10,
             restart_delay_ms: 200,
+            restart_delay_max_ms: 5000,
+            max_failed_starts: 5,
+            healthy_after_ms: 5000,
             stop_timeout_ms: 3000,
         }
     }
@@ -377,6 +392,18 @@ mod tests {
         assert!(
             bad("[ipc.box_map]\nbuffer_size = 0\n")
                 .starts_with("config/pipeline.toml: [ipc.box_map] buffer_size = 0: ")
+        );
+        assert_eq!(
+            bad("[launch]\nrestart_delay_ms = 0\n"),
+            "config/pipeline.toml: [launch] restart_delay_ms = 0: must be in [10, 60000]"
+        );
+        assert_eq!(
+            bad("[launch]\nrestart_delay_ms = 1000\nrestart_delay_max_ms = 500\n"),
+            "config/pipeline.toml: [launch] restart_delay_max_ms = 500: must be in [restart_delay_ms = 1000, 600000]"
+        );
+        assert_eq!(
+            bad("[launch]\nmax_failed_starts = 0\n"),
+            "config/pipeline.toml: [launch] max_failed_starts = 0: must be in [1, 1000]"
         );
         assert!(
             bad("[process.infer]\ncpus = [100000]\n")

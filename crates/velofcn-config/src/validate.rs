@@ -210,6 +210,30 @@ pub(crate) fn validate(c: &PipelineConfig, file: &Path) -> Checked {
         pt.count_within("threads", pc.threads as u64, 0, 1024)?;
     }
 
+    let l = t("launch");
+    let lc = &c.launch;
+    l.count_within("max_restarts", u64::from(lc.max_restarts), 0, 1_000_000)?;
+    // at least 10 ms: a process that dies at once must not be restarted in a busy loop
+    l.count_within("restart_delay_ms", lc.restart_delay_ms, 10, 60_000)?;
+    if !(lc.restart_delay_ms..=600_000).contains(&lc.restart_delay_max_ms) {
+        return Err(l.fail(
+            "restart_delay_max_ms",
+            lc.restart_delay_max_ms,
+            format!(
+                "must be in [restart_delay_ms = {}, 600000]",
+                lc.restart_delay_ms
+            ),
+        ));
+    }
+    l.count_within(
+        "max_failed_starts",
+        u64::from(lc.max_failed_starts),
+        1,
+        1000,
+    )?;
+    l.count_within("healthy_after_ms", lc.healthy_after_ms, 0, 3_600_000)?;
+    l.count_within("stop_timeout_ms", lc.stop_timeout_ms, 0, 600_000)?;
+
     // The detector's own checks, as a backstop for a field added there and not here.
     if let Err(e) = dc.validate() {
         return Err(d.fail_detector(e));
