@@ -28,12 +28,20 @@ pub struct Args {
     /// Write the latency report as JSON here.
     #[arg(long)]
     pub json: Option<PathBuf>,
+    /// The iceoryx2 service-name prefix of the run's topics (`PREFIX` + `velofcn/...`), so that a consumer
+    /// (`velofcn profile --prefix`, the C, C++ or Python examples) can attach to it [default:
+    /// `velofcn_demo_PID/`, unique to the run].
+    #[arg(long)]
+    pub prefix: Option<String>,
 }
 
 /// `velofcn demo`.
 pub fn run(a: Args) -> Result<()> {
     let stop = velofcn_trace::stop_flag()?;
-    let prefix = format!("velofcn_demo_{}/", std::process::id());
+    let prefix = a
+        .prefix
+        .clone()
+        .unwrap_or_else(|| format!("velofcn_demo_{}/", std::process::id()));
     let la = LaunchArgs {
         config: a.config.clone(),
         overrides: Overrides {
@@ -46,7 +54,7 @@ pub fn run(a: Args) -> Result<()> {
     };
     let (cfg, found) = PipelineConfig::find_and_load(&a.config)?;
     eprintln!(
-        "config {} (from the {}), model {}",
+        "config {} (from the {}), model {}, service prefix {prefix:?}",
         found.path.display(),
         found.from,
         cfg.model.path.display()

@@ -9,7 +9,9 @@ use clap::{Parser, Subcommand};
 
 mod decode;
 mod demo;
+mod detect;
 mod eval;
+mod export;
 mod launch;
 mod launch_restart;
 mod profile;
@@ -33,6 +35,10 @@ enum Command {
     Decode(decode::Args),
     /// Run the three-process pipeline on simulated scans, print detections, end with the latency table.
     Demo(demo::Args),
+    // About and long help come from `detect::Args`.
+    Detect(detect::Args),
+    // About and long help come from `export::Args`.
+    Export(export::Args),
     /// Start ingest, infer and detect as processes; forward Ctrl-C; restart what dies.
     Launch(launch::Args),
     /// Subscribe to the last topic and report per-stage latency, drops and CPU.
@@ -93,6 +99,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Decode(a) => decode::run(a),
         Command::Demo(a) => demo::run(a),
+        Command::Detect(a) => detect::run(a),
+        Command::Export(a) => export::run(a),
         Command::Launch(a) => launch::run(a),
         Command::Profile(a) => profile::run(a),
         Command::Eval(args) => eval::run(args),
