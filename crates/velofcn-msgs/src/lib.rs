@@ -40,7 +40,7 @@ pub use iceoryx2::prelude::ZeroCopySend;
 pub mod topics {
     /// Front-view point maps, published by ingest.
     pub const POINT_MAP: &str = "velofcn/point_map";
-    /// FCN output maps (objectness + 24 box channels), published by infer.
+    /// FCN output maps (objectness, 24 box channels, front/rear), published by infer.
     pub const BOX_MAP: &str = "velofcn/box_map";
     /// Detections after NMS, published by detect every frame (possibly empty).
     pub const DETECTIONS: &str = "velofcn/detections";
