@@ -1,5 +1,6 @@
-//! The exported model on onnxruntime gives velofcn-fcn's own outputs: the shipped model, one simulated point
-//! map, both outputs within 1e-5 of the largest value (max |ours - ort| / max |ort|).
+//! The exported model on onnxruntime gives velofcn-fcn's own outputs on one simulated point map, both outputs
+//! within 1e-5 of the largest value (max |ours - ort| / max |ort|): the shipped model (24 box channels) and the
+//! default network with the front/rear head (26 channels: Split, Softmax, Concat), untrained.
 //!
 //! It needs python3 with onnxruntime (and numpy; onnx, when present, also checks the model). It uses the venv of
 //! `scripts/bench-fcn-vs-onnxruntime`, `target/bench-venv` (or `$VELOFCN_VENV`), creating it and installing
@@ -9,7 +10,7 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use velofcn_fcn::{Fcn, InferenceContext, Par};
+use velofcn_fcn::{Fcn, FcnConfig, InferenceContext, Par};
 use velofcn_geom::{Projector, ProjectorConfig};
 use velofcn_sim::{SimConfig, Simulator};
 
@@ -117,7 +118,22 @@ fn onnxruntime_agrees_with_velofcn_on_a_simulated_scan() {
             return;
         }
     };
-    let fcn = Fcn::load(root().join("models/velofcn-sim.safetensors")).unwrap();
+    let shipped = Fcn::load(root().join("models/velofcn-sim.safetensors")).unwrap();
+    let headed = Fcn::init(FcnConfig::default(), 5).unwrap();
+    assert!(headed.config().has_heading());
+    let dir = std::env::temp_dir().join(format!("velofcn-onnx-ort-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    for (what, fcn) in [("shipped", &shipped), ("default, untrained", &headed)] {
+        println!(
+            "{what} model, {} box channels:",
+            fcn.config().deconv6b.out_channels
+        );
+        compare(&py, fcn, &dir);
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+fn compare(py: &Path, fcn: &Fcn, dir: &Path) {
     let projector = Projector::new(ProjectorConfig::default()).unwrap();
     let (rows, cols) = (projector.rows(), projector.cols());
     let n = rows * cols;
@@ -126,22 +142,19 @@ fn onnxruntime_agrees_with_velofcn_on_a_simulated_scan() {
     projector.project_into(&frame.points, &mut map).unwrap();
     let input = &map[..2 * n];
     let mut ctx = InferenceContext::new(fcn.config(), 1, rows, cols).unwrap();
-    let ours = ctx.forward(&fcn, input, Par::Seq).unwrap();
-
-    let dir = std::env::temp_dir().join(format!("velofcn-onnx-ort-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let ours = ctx.forward(fcn, input, Par::Seq).unwrap();
     let model = dir.join("fcn.onnx");
-    velofcn_onnx::write_file(&fcn, rows, cols, &model).unwrap();
+    velofcn_onnx::write_file(fcn, rows, cols, &model).unwrap();
     let x_path = dir.join("input.f32");
     let bytes: Vec<u8> = input.iter().flat_map(|v| v.to_le_bytes()).collect();
     std::fs::write(&x_path, bytes).unwrap();
-    let out = Command::new(&py)
+    let out = Command::new(py)
         .args(["-c", SCRIPT])
         .arg(&model)
         .arg(&x_path)
         .arg(rows.to_string())
         .arg(cols.to_string())
-        .arg(&dir)
+        .arg(dir)
         .output()
         .unwrap();
     assert!(
@@ -156,5 +169,4 @@ fn onnxruntime_agrees_with_velofcn_on_a_simulated_scan() {
         println!("{name}: max|velofcn - onnxruntime| / max|onnxruntime| = {rel:.2e}");
         assert!(rel <= 1e-5, "{name}: relative difference {rel:.2e} > 1e-5");
     }
-    let _ = std::fs::remove_dir_all(&dir);
 }
