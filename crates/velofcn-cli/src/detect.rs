@@ -18,8 +18,10 @@ use velofcn_kitti::{Calib, KITTI_IMAGE_SIZE, Label, ObjectType, read_velodyne, v
 /// of the 32,768 cells of the 64 x 512 front view; a VLP-16 about 1,700).
 pub const SPARSE_CELLS: usize = 10_000;
 
-/// Detect cars in a folder of scans: the projection, the network and the pipeline's detection stage (the
-/// `[projection]` and `[detect]` tables of the pipeline config, as `velofcn eval` runs them) on every scan.
+/// Detect cars in a folder of scans (or a KITTI tree): KITTI result files, bird's-eye views, a JSON summary.
+///
+/// Runs the projection, the network and the pipeline's detection stage (the `[projection]` and `[detect]`
+/// tables of the pipeline config, as `velofcn eval` runs them) on every scan.
 ///
 /// DATA is a folder of KITTI velodyne `.bin` scans (float32 x y z reflectance, as `velofcn decode --out DATA`
 /// writes them), or a KITTI tree with `velodyne/` (and optionally `calib/`, as `velofcn simulate` writes it).
