@@ -15,7 +15,8 @@ fn help_lists_the_subcommands() {
     assert!(out.status.success());
     let text = String::from_utf8_lossy(&out.stdout);
     for c in [
-        "simulate", "inspect", "decode", "train", "eval", "demo", "launch", "profile",
+        "simulate", "inspect", "decode", "train", "eval", "detect", "export", "realism", "demo",
+        "launch", "profile",
     ] {
         assert!(text.contains(c), "missing {c} in {text}");
     }
