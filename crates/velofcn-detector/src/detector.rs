@@ -3,6 +3,7 @@
 use crate::error::{DetectError, Result};
 use crate::fit::PointFitter;
 use crate::grid::PointGrid;
+use crate::heading::resolve_heading;
 use crate::index::{CODE, NeighbourIndex};
 use crate::inside::{InsideTest, extents_at_least};
 use crate::score_order::order_by_score;
@@ -395,21 +396,6 @@ impl Detector {
     }
 }
 
-/// Turns a detection whose `heading_confidence` holds its support's mean flip probability `f` to the canonical
-/// heading of its box ([`Box3::canonical_for_view`]) or its half-turn, whichever the vote favours (ties keep the
-/// canonical one), and sets the confidence to `max(f, 1 - f)`.
-fn resolve_heading(d: &mut Detection) {
-    let f = f64::from(d.heading_confidence);
-    let canonical = d.bbox.canonical_for_view().yaw;
-    let (yaw, confidence) = if f > 0.5 {
-        (wrap_angle(canonical + std::f64::consts::PI), f)
-    } else {
-        (canonical, 1.0 - f)
-    };
-    d.bbox.yaw = yaw;
-    d.heading_confidence = confidence as f32;
-}
-
 /// The centre of the box whose flat corners (x, y, z per corner) are `v`: [`crate::index::centre`].
 fn box_centre(v: &[f64; CODE]) -> Vector3<f64> {
     let [x, y, z] = crate::index::centre(v);
@@ -417,39 +403,4 @@ fn box_centre(v: &[f64; CODE]) -> Vector3<f64> {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// Ten candidates on a car's surface, every one predicting the same too-small box (centre 10 m ahead, 2 x 1 m)
-    /// that contains none of their points: the paper's removal keeps one box per candidate; `centre_reach`
-    /// removes them all with the first pick.
-    #[test]
-    fn centre_reach_removes_candidates_whose_box_centre_is_inside_the_pick() {
-        let b = velofcn_geom::Box3::new(Vector3::new(10.0, 0.0, -1.0), 2.0, 1.0, 1.5, 0.0);
-        let mut flat = [0.0; CODE];
-        for (k, c) in b.corners().iter().enumerate() {
-            flat[3 * k..3 * k + 3].copy_from_slice(c.as_slice());
-        }
-        let cands: Vec<Candidate> = (0..10)
-            .map(|i| Candidate {
-                cell: i,
-                // On a surface 1.2-1.4 m beside the box: outside it, within 3 m of its extent.
-                point: Vector3::new(8.0 + 0.4 * i as f64, 1.2 + 0.02 * i as f64, -1.0),
-                objectness: 0.9,
-                flip: 0.5,
-                corners: flat,
-                score: 0,
-            })
-            .collect();
-        let run = |centre_reach| {
-            let mut d = Detector::new(DetectConfig {
-                centre_reach,
-                ..DetectConfig::default()
-            })
-            .unwrap();
-            d.run_nms(&cands).len()
-        };
-        assert_eq!(run(0.0), 10);
-        assert_eq!(run(3.0), 1);
-    }
-}
+mod tests;

@@ -39,6 +39,7 @@ mod detector;
 mod error;
 mod fit;
 mod grid;
+mod heading;
 pub mod index;
 mod inside;
 mod rank;
