@@ -1,9 +1,9 @@
 //! The four scan sources behind one type.
 
 use std::path::PathBuf;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
-use velofcn_velodyne::{Calibration, Pace, PcapSource, ScanSource, UdpSource};
+use velofcn_velodyne::{Calibration, ClockStats, Pace, PcapSource, ScanSource, UdpSource};
 
 use crate::{PcapPace, SourceConfig, SourceError, SourceKind};
 
@@ -48,6 +48,8 @@ pub enum Source {
         repeat: bool,
         /// The last full turn.
         points: Vec<[f32; 4]>,
+        /// When its last point was fired (see [`Source::fired_at`]).
+        fired_at: Option<Instant>,
     },
     /// A live Velodyne sensor.
     Udp {
@@ -55,6 +57,8 @@ pub enum Source {
         source: Box<UdpSource>,
         /// The last full turn.
         points: Vec<[f32; 4]>,
+        /// When its last point was fired (see [`Source::fired_at`]).
+        fired_at: Option<Instant>,
     },
 }
 
@@ -75,12 +79,14 @@ pub enum Next<'a> {
     End,
 }
 
-/// The next full turn of `source` as `[x, y, z, intensity / 255]` in `points` (reused). Scans
-/// that are not a whole turn (a stream's first and last) are recycled unused. `false`: the
-/// source gave no full scan (the end of a capture, or a live source's timeout).
+/// The next full turn of `source` as `[x, y, z, intensity / 255]` in `points` (reused), and
+/// when its last point was fired in `fired_at`. Scans that are not a whole turn (a stream's
+/// first and last) are recycled unused. `false`: the source gave no full scan (the end of a
+/// capture, or a live source's timeout).
 fn velodyne_scan(
     source: &mut dyn ScanSource,
     points: &mut Vec<[f32; 4]>,
+    fired_at: &mut Option<Instant>,
 ) -> Result<bool, SourceError> {
     while let Some(scan) = source.next_scan()? {
         if !scan.full {
@@ -93,6 +99,7 @@ fn velodyne_scan(
                 .iter()
                 .map(|p| [p.x, p.y, p.z, p.intensity * (1.0 / 255.0)]),
         );
+        *fired_at = scan.fired_at;
         source.recycle(scan);
         return Ok(true);
     }
@@ -151,6 +158,7 @@ impl Source {
                     pace,
                     repeat: c.repeat,
                     points: Vec::new(),
+                    fired_at: None,
                 }
             }
             SourceKind::Udp => {
@@ -161,6 +169,7 @@ impl Source {
                 Source::Udp {
                     source: Box::new(source),
                     points: Vec::new(),
+                    fired_at: None,
                 }
             }
         })
@@ -180,6 +189,39 @@ impl Source {
     /// trees. Velodyne sources come at the capture's or the sensor's own pace.
     pub fn paced(&self) -> bool {
         matches!(self, Source::Sim { .. } | Source::Kitti { .. })
+    }
+
+    /// When the last point of the scan [`Source::next`] gave last was fired, on the host's
+    /// monotonic clock (CLOCK_MONOTONIC on Linux): for a Velodyne source, the packets' own
+    /// timestamps mapped onto it (`velofcn_velodyne::clock`; a pcap replay maps them onto the
+    /// replay clock, which at `pace = "max"` runs ahead of the host's). `None` for the
+    /// simulator and KITTI trees, which have no sensor time.
+    pub fn fired_at(&self) -> Option<Instant> {
+        match self {
+            Source::Pcap { fired_at, .. } | Source::Udp { fired_at, .. } => *fired_at,
+            Source::Sim { .. } | Source::Kitti { .. } => None,
+        }
+    }
+
+    /// The points of the scan [`Source::next`] gave last (empty before the first), for a caller
+    /// that also wants [`Source::fired_at`] while it holds them.
+    pub fn last_scan(&self) -> &[[f32; 4]] {
+        match self {
+            Source::Sim { frame, .. } => &frame.points,
+            Source::Kitti { points, .. }
+            | Source::Pcap { points, .. }
+            | Source::Udp { points, .. } => points,
+        }
+    }
+
+    /// The sensor-to-host clock mapping's counters (hour wraps, jumps, PPS status, offset) of a
+    /// Velodyne source.
+    pub fn clock(&self) -> Option<ClockStats> {
+        match self {
+            Source::Pcap { source, .. } => source.clock(),
+            Source::Udp { source, .. } => source.clock(),
+            Source::Sim { .. } | Source::Kitti { .. } => None,
+        }
     }
 
     /// The next scan; `k` is the frame index (the simulator renders frame `k` of its sequence,
@@ -214,8 +256,9 @@ impl Source {
                 pace,
                 repeat,
                 points,
+                fired_at,
             } => {
-                if velodyne_scan(source.as_mut(), points)? {
+                if velodyne_scan(source.as_mut(), points, fired_at)? {
                     return Ok(Next::Scan(points));
                 }
                 tracing::info!(path = %path.display(), stats = ?source.stats(), "end of capture");
@@ -224,13 +267,17 @@ impl Source {
                 }
                 **source = PcapSource::open(&*path, calib, *pace)?;
                 // A capture with no full turn ends here rather than looping without a frame.
-                Ok(if velodyne_scan(source.as_mut(), points)? {
+                Ok(if velodyne_scan(source.as_mut(), points, fired_at)? {
                     Next::Scan(points)
                 } else {
                     Next::End
                 })
             }
-            Source::Udp { source, points } => Ok(if velodyne_scan(source.as_mut(), points)? {
+            Source::Udp {
+                source,
+                points,
+                fired_at,
+            } => Ok(if velodyne_scan(source.as_mut(), points, fired_at)? {
                 Next::Scan(points)
             } else {
                 Next::Idle
@@ -262,6 +309,7 @@ mod tests {
         };
         assert_eq!(p, q);
         assert!(a.paced() && a.kind() == "sim");
+        assert_eq!((a.fired_at(), a.clock()), (None, None));
     }
 
     #[test]
@@ -276,7 +324,9 @@ mod tests {
         };
         let mut s = Source::open(&c).unwrap();
         assert!(!s.paced());
+        assert_eq!(s.fired_at(), None);
         let mut turns = 0;
+        let mut last_fired = None;
         while let Next::Scan(p) = s.next(turns).unwrap() {
             assert!(
                 p.len() > 1000,
@@ -284,9 +334,17 @@ mod tests {
                 p.len()
             );
             assert!(p.iter().all(|q| (0.0..=1.0).contains(&q[3])));
+            let n = p.len();
+            assert_eq!(s.last_scan().len(), n);
+            let fired = s.fired_at().expect("a Velodyne scan has a sensor time");
+            assert!(last_fired.is_none_or(|l| fired > l), "stamps go forward");
+            last_fired = Some(fired);
             turns += 1;
         }
         assert!(turns >= 3, "{turns} turns");
+        let clock = s.clock().unwrap();
+        assert_eq!((clock.jumps, clock.hour_wraps), (0, 0), "{clock:?}");
+        assert_eq!(clock.pps_status, Some(2), "the capture's GPS is PPS-locked");
         c.repeat = true;
         let mut s = Source::open(&c).unwrap();
         for k in 0..turns + 2 {

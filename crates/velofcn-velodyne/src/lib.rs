@@ -19,9 +19,14 @@
 //! ```
 //!
 //! A live sensor: `UdpSource::bind("0.0.0.0:2368", &calib)`, then the same loop.
+//!
+//! Each scan's [`Scan::fired_at`] is when its last point was fired on the host's monotonic clock: the packets'
+//! own timestamps (microseconds past the hour) unwrapped across the hour and mapped onto the host clock by
+//! [`clock::SensorClock`] (a pcap replay maps them onto its replay clock).
 #![warn(missing_docs)]
 
 pub mod calib;
+pub mod clock;
 mod dbxml;
 pub mod decode;
 pub mod encode;
@@ -33,6 +38,7 @@ pub mod scan;
 pub mod source;
 
 pub use calib::{Calibration, LaserCorrection};
+pub use clock::{ClockConfig, ClockStats, SensorClock};
 pub use decode::{Decoder, DecoderConfig, Interpolation};
 pub use error::{Error, Result};
 pub use packet::{Model, PacketError, PacketInfo, PositionPacket, ReturnMode};

@@ -1,5 +1,7 @@
 //! Points, scans, and the assembler that cuts the point stream into one scan per turn.
 
+use std::time::{Duration, Instant};
+
 use crate::packet::{Model, ReturnMode};
 
 /// Return flags of a [`Point`] (a bit set).
@@ -38,7 +40,10 @@ pub struct Point {
 }
 
 /// One turn of the sensor.
-#[derive(Clone, Debug, PartialEq)]
+///
+/// Equality compares what the packets said (points, stamps, kind, counts), not [`Scan::fired_at`], which
+/// depends on when the host received them: the same capture replayed twice gives equal scans.
+#[derive(Clone, Debug)]
 pub struct Scan {
     /// Points in firing order.
     pub points: Vec<Point>,
@@ -58,6 +63,34 @@ pub struct Scan {
     pub closed: bool,
     /// Sequence number in its source, from 0.
     pub seq: u64,
+    /// When the scan's last point was fired, on the host's monotonic clock ([`Instant`] is CLOCK_MONOTONIC on
+    /// Linux): the packets' own timestamps mapped by [`crate::clock::SensorClock`]. `None` when the packets were
+    /// fed without a host clock ([`ScanAssembler::begin_packet`], [`crate::ScanBuilder::feed`]).
+    pub fired_at: Option<Instant>,
+}
+
+impl PartialEq for Scan {
+    fn eq(&self, other: &Self) -> bool {
+        let Scan {
+            points,
+            stamp_ns,
+            model,
+            return_mode,
+            packets,
+            full,
+            closed,
+            seq,
+            fired_at: _,
+        } = self;
+        *points == other.points
+            && *stamp_ns == other.stamp_ns
+            && *model == other.model
+            && *return_mode == other.return_mode
+            && *packets == other.packets
+            && *full == other.full
+            && *closed == other.closed
+            && *seq == other.seq
+    }
 }
 
 impl Scan {
@@ -71,6 +104,7 @@ impl Scan {
             full: false,
             closed: false,
             seq: 0,
+            fired_at: None,
         }
     }
 }
@@ -91,6 +125,12 @@ pub struct ScanAssembler {
     spare: Vec<Vec<Point>>,
     next_seq: u64,
     info: (Model, ReturnMode),
+    /// The host clock's origin: host times are nanoseconds after it.
+    origin: Instant,
+    /// The current packet's firing time on the host clock (ns after `origin`).
+    packet_host_ns: Option<u64>,
+    /// The current scan's last point's firing time on the host clock (ns after `origin`).
+    last_host_ns: Option<u64>,
 }
 
 impl Default for ScanAssembler {
@@ -112,12 +152,34 @@ impl ScanAssembler {
             spare: Vec::new(),
             next_seq: 0,
             info: (Model::Vlp16, ReturnMode::Strongest),
+            origin: Instant::now(),
+            packet_host_ns: None,
+            last_host_ns: None,
         }
     }
 
-    /// Announces the packet whose points follow: its absolute time (ns) and kind.
+    /// The host clock's origin: the host times given to [`ScanAssembler::begin_packet_at`] are nanoseconds after
+    /// this instant.
+    pub fn origin(&self) -> Instant {
+        self.origin
+    }
+
+    /// Announces the packet whose points follow: its absolute time (ns) and kind. Its scan gets no host time.
     pub fn begin_packet(&mut self, packet_ns: u64, model: Model, return_mode: ReturnMode) {
+        self.begin_packet_at(packet_ns, None, model, return_mode);
+    }
+
+    /// Announces the packet whose points follow: its absolute time (ns), when its first point was fired on the
+    /// host clock (ns after [`ScanAssembler::origin`]; `None`: unknown), and its kind.
+    pub fn begin_packet_at(
+        &mut self,
+        packet_ns: u64,
+        host_ns: Option<u64>,
+        model: Model,
+        return_mode: ReturnMode,
+    ) {
         self.packet_ns = packet_ns;
+        self.packet_host_ns = host_ns;
         self.packet_counted = false;
         self.info = (model, return_mode);
     }
@@ -140,6 +202,10 @@ impl ScanAssembler {
             self.current.packets += 1;
             self.packet_counted = true;
         }
+        if let Some(h) = self.packet_host_ns {
+            let fired = h + u64::from(p.time_ns);
+            self.last_host_ns = Some(self.last_host_ns.map_or(fired, |l| l.max(fired)));
+        }
         let t = self.packet_ns.saturating_sub(self.current.stamp_ns) + u64::from(p.time_ns);
         p.time_ns = u32::try_from(t).unwrap_or(u32::MAX);
         self.current.points.push(p);
@@ -148,6 +214,10 @@ impl ScanAssembler {
     fn cut(&mut self, at_wrap: bool) {
         let fresh = self.spare.pop().unwrap_or_default();
         let mut done = std::mem::replace(&mut self.current, Scan::empty(fresh));
+        done.fired_at = self
+            .last_host_ns
+            .take()
+            .map(|ns| self.origin + Duration::from_nanos(ns));
         done.full = at_wrap && self.started_at_wrap;
         done.closed = at_wrap;
         self.started_at_wrap = at_wrap;

@@ -99,25 +99,7 @@ impl Input for Scans {
             self.pace(env);
             self.next_tick += p;
         }
-        let seq = self.seq;
-        let points = match self.source.next(seq)? {
-            velofcn_source::Next::Scan(points) => points,
-            velofcn_source::Next::Idle => return Ok(Next::Idle),
-            velofcn_source::Next::End => return Ok(Next::End),
-        };
-        self.seq += 1;
-        // The sensor stamp: when the whole scan is in the host's hands.
-        let sensor_ns = monotonic_ns();
-        let (rows, cols) = self.dims;
-        Ok(Next::Frame(InFrame {
-            frame: points,
-            header: FrameHeader::new(seq, sensor_ns, rows, cols, POINT_MAP_PLANES as u32),
-            start_ns: sensor_ns,
-            counts: InCounts {
-                received: seq + 1,
-                ..InCounts::default()
-            },
-        }))
+        self.read()
     }
 
     fn counts(&self) -> InCounts {
@@ -125,6 +107,47 @@ impl Input for Scans {
             received: self.seq,
             ..InCounts::default()
         }
+    }
+}
+
+impl Scans {
+    /// Reads the next scan (once it is due) and stamps it.
+    fn read(&mut self) -> Result<Next<&[[f32; 4]]>> {
+        let seq = self.seq;
+        match self.source.next(seq)? {
+            velofcn_source::Next::Scan(_) => {}
+            velofcn_source::Next::Idle => return Ok(Next::Idle),
+            velofcn_source::Next::End => return Ok(Next::End),
+        }
+        self.seq += 1;
+        let (now_instant, now_ns) = (Instant::now(), monotonic_ns());
+        let sensor_ns = sensor_stamp_ns(self.source.fired_at(), now_instant, now_ns);
+        let points = self.source.last_scan();
+        let (rows, cols) = self.dims;
+        Ok(Next::Frame(InFrame {
+            frame: points,
+            header: FrameHeader::new(seq, sensor_ns, rows, cols, POINT_MAP_PLANES as u32),
+            start_ns: now_ns,
+            counts: InCounts {
+                received: seq + 1,
+                ..InCounts::default()
+            },
+        }))
+    }
+}
+
+/// The frame's sensor stamp (CLOCK_MONOTONIC ns), given the clocks read together now: for a
+/// Velodyne source, when the last point of the turn was fired (the packets' own timestamps mapped
+/// onto the host's clock by `velofcn_velodyne::clock`, `std::time::Instant` being CLOCK_MONOTONIC),
+/// never later than now (a pcap replayed at `pace = "max"` runs ahead of the host); for the
+/// simulator and KITTI, which have no sensor time, when the whole scan was in the host's hands.
+fn sensor_stamp_ns(fired_at: Option<Instant>, now_instant: Instant, now_ns: u64) -> u64 {
+    match fired_at {
+        Some(f) => {
+            let ago = now_instant.saturating_duration_since(f).as_nanos();
+            now_ns.saturating_sub(u64::try_from(ago).unwrap_or(u64::MAX))
+        }
+        None => now_ns,
     }
 }
 
@@ -163,6 +186,45 @@ mod tests {
         let (want, stats) = Projector::new(c.projection).unwrap().project(&scan);
         assert_eq!(map, want.data);
         assert!(stats.kept > 10_000, "{stats:?}");
+    }
+
+    #[test]
+    fn the_sensor_stamp_is_the_last_fired_point_never_the_future() {
+        let (now_i, now) = (Instant::now(), monotonic_ns());
+        assert_eq!(sensor_stamp_ns(None, now_i, now), now);
+        let fired = now_i - Duration::from_millis(30);
+        assert_eq!(sensor_stamp_ns(Some(fired), now_i, now), now - 30_000_000);
+        let ahead = now_i + Duration::from_millis(5);
+        assert_eq!(sensor_stamp_ns(Some(ahead), now_i, now), now);
+        // std's Instant is CLOCK_MONOTONIC: the conversion agrees with the clock read later
+        let later = Instant::now();
+        let stamp = sensor_stamp_ns(Some(later), Instant::now(), monotonic_ns());
+        assert!(stamp <= monotonic_ns() && monotonic_ns() - stamp < 50_000_000);
+    }
+
+    #[test]
+    fn a_velodyne_capture_is_stamped_with_its_packets_times() {
+        let fixtures = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../crates/velofcn-velodyne/fixtures");
+        let mut c = PipelineConfig::default();
+        c.source.kind = velofcn_source::SourceKind::Pcap;
+        c.source.pcap = Some(fixtures.join("pcap/nebula_vlp16.pcap"));
+        c.source.calib = Some(fixtures.join("calibration/rosdrivers_VLP16db.yaml"));
+        c.source.repeat = false;
+        let mut scans = Scans::open(&c).unwrap();
+        let mut stamps = Vec::new();
+        while let Next::Frame(f) = scans.read().unwrap() {
+            // recorded pace: the turn's last point was fired up to a packet before the record that closed
+            // it was due, and before the frame was handed on
+            assert!(f.header.sensor_stamp_ns <= f.start_ns);
+            assert!(f.start_ns - f.header.sensor_stamp_ns < 300_000_000);
+            stamps.push(f.header.sensor_stamp_ns);
+        }
+        assert_eq!(stamps.len(), 3, "three full turns");
+        for w in stamps.windows(2) {
+            let turn = w[1] - w[0];
+            assert!((90_000_000..110_000_000).contains(&turn), "{turn}");
+        }
     }
 
     #[test]

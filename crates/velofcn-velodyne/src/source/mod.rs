@@ -7,6 +7,7 @@ pub use pcap::{Pace, PcapSource};
 pub use udp::UdpSource;
 
 use crate::calib::Calibration;
+use crate::clock::{ClockStats, SensorClock};
 use crate::decode::{Decoder, DecoderConfig};
 use crate::error::{Error, Result};
 use crate::packet::{self, POSITION_PACKET_SIZE, PacketError, PositionPacket};
@@ -27,6 +28,11 @@ pub trait ScanSource {
     fn next_scan(&mut self) -> Result<Option<Scan>>;
     /// Counters so far.
     fn stats(&self) -> Stats;
+    /// The sensor-to-host clock mapping's counters ([`ClockStats`]), for a source that maps its packets' times
+    /// onto the host clock ([`Scan::fired_at`]).
+    fn clock(&self) -> Option<ClockStats> {
+        None
+    }
     /// Gives a scan's point buffer back for reuse (optional; saves an allocation per scan).
     fn recycle(&mut self, scan: Scan);
 }
@@ -110,6 +116,8 @@ pub struct ScanBuilder {
     mismatch_run: u32,
     /// The last position packet's bytes (a fixed buffer: feeding allocates nothing).
     position: Option<[u8; POSITION_PACKET_SIZE]>,
+    /// Sensor time to host time.
+    clock: SensorClock,
 }
 
 impl ScanBuilder {
@@ -122,16 +130,30 @@ impl ScanBuilder {
             last_error: None,
             mismatch_run: 0,
             position: None,
+            clock: SensorClock::new(),
         }
     }
 
     /// Feeds one UDP payload received at `host_ns` (ns since the Unix epoch). Position packets are counted and
-    /// set aside; bad packets are counted by reason. Returns whether it was a decoded data packet.
+    /// set aside; bad packets are counted by reason. Returns whether it was a decoded data packet. Its scan gets
+    /// no host time ([`Scan::fired_at`] is `None`): see [`ScanBuilder::feed_at`].
     pub fn feed(&mut self, payload: &[u8], host_ns: u64) -> bool {
+        self.feed_at(payload, host_ns, None)
+    }
+
+    /// [`ScanBuilder::feed`] with the time the payload was received on the host's monotonic clock, in ns after
+    /// [`ScanBuilder::origin`] (`Some(builder.origin().elapsed())` for a live socket; the record's due time on
+    /// the replay clock for a capture). The packets' own timestamps are then mapped onto that clock
+    /// ([`SensorClock`]: hour unwrap, minimum-delay offset, jumps; position packets give the PPS status), and
+    /// each scan's [`Scan::fired_at`] is when its last point was fired.
+    pub fn feed_at(&mut self, payload: &[u8], host_ns: u64, received_ns: Option<u64>) -> bool {
         self.stats.frames += 1;
         if let Some(p) = packet::position(payload) {
             self.stats.position_packets += 1;
             self.stats.nmea_sentences += u64::from(p.nmea.is_some());
+            if let Some(r) = received_ns {
+                self.clock.observe_pps(p.pps_status, r);
+            }
             let mut bytes = [0u8; POSITION_PACKET_SIZE];
             bytes.copy_from_slice(payload);
             self.position = Some(bytes);
@@ -150,8 +172,9 @@ impl ScanBuilder {
         };
         self.mismatch_run = 0;
         let packet_ns = sensor_time_ns(host_ns, info.toh_us);
+        let fired_ns = received_ns.and_then(|r| self.clock.observe(info.toh_us, r));
         self.assembler
-            .begin_packet(packet_ns, info.model, info.return_mode);
+            .begin_packet_at(packet_ns, fired_ns, info.model, info.return_mode);
         let assembler = &mut self.assembler;
         let mut n = 0u64;
         // inspect() passed, so decode() cannot fail.
@@ -162,6 +185,16 @@ impl ScanBuilder {
         self.stats.points += n;
         self.stats.data_packets += 1;
         true
+    }
+
+    /// The host clock's origin: the times given to [`ScanBuilder::feed_at`] are nanoseconds after it.
+    pub fn origin(&self) -> std::time::Instant {
+        self.assembler.origin()
+    }
+
+    /// The sensor-to-host clock mapping: offset, hour wraps, jumps, PPS status.
+    pub fn clock(&self) -> ClockStats {
+        self.clock.stats()
     }
 
     /// The last position packet fed: its timestamp, PPS status and NMEA sentence (if any).

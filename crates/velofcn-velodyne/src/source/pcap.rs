@@ -18,9 +18,13 @@ use crate::scan::Scan;
 /// Replay speed.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Pace {
-    /// Packets are delivered at the capture's own pace (its record timestamps).
+    /// Packets are delivered at the capture's own pace (its record timestamps). Each record is received, on
+    /// the host's monotonic clock, when it is due on the replay clock (the first record when it was read, the
+    /// others its capture time later), and the scans' [`Scan::fired_at`] are the packets' own timestamps mapped
+    /// onto that clock, as a live sensor's are.
     Recorded,
-    /// As fast as the decoder goes.
+    /// As fast as the decoder goes. The replay clock is the same, so [`Scan::fired_at`] runs ahead of the
+    /// host's clock.
     Max,
 }
 
@@ -95,20 +99,24 @@ impl PcapSource {
         &self.builder
     }
 
-    fn pace_to(pace: Pace, clock: &mut Option<(Instant, Duration)>, ts: Duration) {
-        if pace != Pace::Recorded {
-            return;
-        }
-        match *clock {
-            None => *clock = Some((Instant::now(), ts)),
-            Some((start, first)) => {
-                let due = start + ts.saturating_sub(first);
-                let now = Instant::now();
-                if due > now {
-                    std::thread::sleep(due - now);
-                }
+    /// The instant record `ts` is due on the replay clock (ns after the builder's origin): the first record fed
+    /// is due when it is read, each later one `ts - first` after it. At [`Pace::Recorded`] this sleeps until
+    /// then; at [`Pace::Max`] the replay clock runs ahead of the host's (its stamps lie in the future).
+    fn replay_due(
+        pace: Pace,
+        clock: &mut Option<(Instant, Duration)>,
+        origin: Instant,
+        ts: Duration,
+    ) -> u64 {
+        let (start, first) = *clock.get_or_insert_with(|| (Instant::now(), ts));
+        let due = start + ts.saturating_sub(first);
+        if pace == Pace::Recorded {
+            let now = Instant::now();
+            if due > now {
+                std::thread::sleep(due - now);
             }
         }
+        u64::try_from(due.saturating_duration_since(origin).as_nanos()).unwrap_or(u64::MAX)
     }
 
     /// Reads one record; false at the end of the capture.
@@ -159,9 +167,10 @@ impl PcapSource {
             self.builder.count_skipped(e);
             return Ok(true);
         }
-        Self::pace_to(self.pace, &mut self.clock, ts);
+        let due_ns = Self::replay_due(self.pace, &mut self.clock, self.builder.origin(), ts);
         if let Ok(d) = udp_datagram(&frame, self.link) {
-            self.builder.feed(d.payload, host_ns);
+            // The record's own time is the receive time of the capture; the replay clock is the host's.
+            self.builder.feed_at(d.payload, host_ns, Some(due_ns));
             if let Some(e) = self.builder.calibration_error() {
                 return Err(e);
             }
@@ -188,6 +197,10 @@ impl ScanSource for PcapSource {
 
     fn stats(&self) -> Stats {
         self.builder.stats()
+    }
+
+    fn clock(&self) -> Option<crate::clock::ClockStats> {
+        Some(self.builder.clock())
     }
 
     fn recycle(&mut self, scan: Scan) {

@@ -97,6 +97,7 @@ impl ScanSource for UdpSource {
                     });
                 }
             };
+            let received_ns = u64::try_from(self.builder.origin().elapsed().as_nanos()).ok();
             let host_ns = SystemTime::now()
                 .duration_since(UNIX_EPOCH)
                 .map(|d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX))
@@ -107,7 +108,7 @@ impl ScanSource for UdpSource {
                 continue;
             }
             let payload = &self.buf[..n];
-            self.builder.feed(payload, host_ns);
+            self.builder.feed_at(payload, host_ns, received_ns);
             if let Some(e) = self.builder.calibration_error() {
                 return Err(e);
             }
@@ -116,6 +117,10 @@ impl ScanSource for UdpSource {
 
     fn stats(&self) -> Stats {
         self.builder.stats()
+    }
+
+    fn clock(&self) -> Option<crate::clock::ClockStats> {
+        Some(self.builder.clock())
     }
 
     fn recycle(&mut self, scan: Scan) {
