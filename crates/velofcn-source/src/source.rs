@@ -261,7 +261,7 @@ impl Source {
                 if velodyne_scan(source.as_mut(), points, fired_at)? {
                     return Ok(Next::Scan(points));
                 }
-                tracing::info!(path = %path.display(), stats = ?source.stats(), "end of capture");
+                tracing::info!(path = %path.display(), stats = ?source.stats(), clock = ?source.clock(), "end of capture");
                 if !*repeat {
                     return Ok(Next::End);
                 }
