@@ -70,6 +70,13 @@ pub struct Args {
     /// Continue the checkpoint at --out (its config wins over the file's, except the run settings).
     #[arg(long)]
     resume: bool,
+    /// Start from this trained model's weights (a fresh optimizer) instead of a random init. A model without the
+    /// front/rear head is widened to the config's 26 box channels, the head's two channels freshly initialised.
+    #[arg(long, value_name = "FILE", conflicts_with = "resume")]
+    init: Option<PathBuf>,
+    /// Train only the front/rear head (deconv6b's channels 24-25); every other weight stays as --init gave it.
+    #[arg(long)]
+    heading_only: bool,
     /// Render simulated frames on demand instead of into memory first.
     #[arg(long)]
     no_pregenerate: bool,
@@ -95,6 +102,7 @@ fn apply_flags(f: &mut TrainFile, a: &Args) {
     set(&mut t.batch, &a.batch);
     set(&mut t.optim.lr, &a.lr);
     set(&mut t.val_every, &a.val_every);
+    t.heading_only |= a.heading_only;
     let r = &mut f.run;
     set(&mut r.out, &a.out);
     set(&mut r.max_minutes, &a.max_minutes);
@@ -261,7 +269,16 @@ pub fn run(a: Args) -> Result<()> {
                 validation: Vec::new(),
                 notes: vec![cmdline.join(" ")],
             };
-            (Trainer::new(file.train.clone(), &stats, par)?, meta)
+            let trainer = match &a.init {
+                Some(path) => {
+                    let base = Fcn::load(path)
+                        .with_context(|| format!("loading --init {}", path.display()))?;
+                    Trainer::from_model(file.train.clone(), &base, stats.n_bar, par)
+                        .with_context(|| format!("starting from --init {}", path.display()))?
+                }
+                None => Trainer::new(file.train.clone(), &stats, par)?,
+            };
+            (trainer, meta)
         }
     };
     let mut val_ctx = trainer.validation_context()?;

@@ -19,6 +19,7 @@ pub mod augment;
 pub mod checkpoint;
 pub mod config;
 pub mod error;
+pub mod heading;
 pub mod kitti;
 pub mod loss;
 pub mod optim;

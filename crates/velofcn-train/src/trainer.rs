@@ -10,6 +10,7 @@ use velofcn_geom::{CellLabel, ENCODING_LEN, Projector, ProjectorConfig};
 
 use crate::augment::{AugmentConfig, RigidTransform};
 use crate::error::{Result, TrainError};
+use crate::heading::{keep_heading_gradients, with_heading};
 use crate::loss::{Loss, LossConfig, LossParts};
 use crate::optim::{OptimConfig, Optimizer};
 use crate::raydrop::{RayDrop, RayDropConfig};
@@ -44,6 +45,9 @@ pub struct TrainConfig {
     pub optim: OptimConfig,
     /// Ray drop and range noise on the projected maps (not in the paper; off by default).
     pub raydrop: RayDropConfig,
+    /// Update only the front/rear channels of deconv6b (their weights and biases); every other parameter stays as
+    /// the run started (e.g. a trained model given to [`Trainer::from_model`]). Needs a model with the head.
+    pub heading_only: bool,
 }
 
 impl Default for TrainConfig {
@@ -60,6 +64,7 @@ impl Default for TrainConfig {
             augment: AugmentConfig::default(),
             optim: OptimConfig::default(),
             raydrop: RayDropConfig::default(),
+            heading_only: false,
         }
     }
 }
@@ -220,6 +225,15 @@ impl Trainer {
         Self::with_state(cfg, fcn, opt, stats.n_bar, par)
     }
 
+    /// A fresh run (optimizer at step 0) from a trained model. A model without the front/rear head (24 box
+    /// channels) is widened to `cfg.model`'s 26: its parameters are kept and the head's two channels start as
+    /// [`Fcn::init`] gives them for `cfg.seed`. Errors when the model differs from `cfg.model` otherwise.
+    pub fn from_model(cfg: TrainConfig, base: &Fcn, n_bar: f64, par: Par) -> Result<Self> {
+        let fcn = with_heading(base, &cfg.model, cfg.seed)?;
+        let opt = Optimizer::new(cfg.optim, &cfg.model)?;
+        Self::with_state(cfg, fcn, opt, n_bar, par)
+    }
+
     /// A run continued from a model and optimizer state (see [`crate::checkpoint`]).
     pub fn with_state(
         cfg: TrainConfig,
@@ -233,6 +247,12 @@ impl Trainer {
             return Err(TrainError::Config {
                 field: "model",
                 reason: "the model's config differs from the run's".into(),
+            });
+        }
+        if cfg.heading_only && !cfg.model.has_heading() {
+            return Err(TrainError::Config {
+                field: "heading_only",
+                reason: "the model has no front/rear head (deconv6b needs 26 channels)".into(),
             });
         }
         if !(n_bar.is_finite() && n_bar > 0.0) {
@@ -353,6 +373,9 @@ impl Trainer {
             &mut self.grads,
             self.par,
         )?;
+        if self.cfg.heading_only {
+            keep_heading_gradients(&mut self.grads);
+        }
         let grad_norm = self.opt.clip(&mut self.grads);
         let lr = self.cfg.optim.lr_at(self.opt.t, self.cfg.steps);
         self.opt.step(&mut self.fcn, &self.grads, lr)?;
@@ -627,6 +650,51 @@ mod tests {
             after.loss.total() < 0.9 * before.loss.total(),
             "{before:?} -> {after:?}"
         );
+    }
+
+    #[test]
+    fn heading_only_steps_move_only_the_front_rear_channels_of_a_widened_model() {
+        let mut paper = tiny_config().model;
+        paper.deconv6b.out_channels = velofcn_fcn::BOX_CHANNELS;
+        let mut cfg = TrainConfig {
+            steps: 3,
+            heading_only: true,
+            ..tiny_config()
+        };
+        cfg.model.deconv6b.out_channels = velofcn_fcn::BOX_CHANNELS + velofcn_fcn::HEADING_CHANNELS;
+        let mut src = toy_source(&cfg, 0..4);
+        let proj = Projector::new(cfg.projector).unwrap();
+        let stats = dataset_stats(&mut src, &proj, 0).unwrap();
+        let base = Fcn::init(paper.clone(), 4).unwrap();
+        let mut t = Trainer::from_model(cfg.clone(), &base, stats.n_bar, Par::Seq).unwrap();
+        let start = t.model().clone();
+        for _ in 0..3 {
+            t.step(&mut src).unwrap();
+        }
+        let d6b = velofcn_fcn::LayerId::Deconv6b.index();
+        for (i, (a, b)) in t.model().layers().iter().zip(start.layers()).enumerate() {
+            if i != d6b {
+                assert_eq!(
+                    (&a.weight, &a.bias),
+                    (&b.weight, &b.bias),
+                    "layer {i} moved"
+                );
+            }
+        }
+        let (a, b) = (&t.model().layers()[d6b], &start.layers()[d6b]);
+        let taps = cfg.model.deconv6b.kernel[0] * cfg.model.deconv6b.kernel[1];
+        let per = 26 * taps;
+        for (ca, cb) in a.weight.chunks_exact(per).zip(b.weight.chunks_exact(per)) {
+            assert_eq!(ca[..24 * taps], cb[..24 * taps]);
+        }
+        assert_eq!(a.bias[..24], b.bias[..24]);
+        assert_ne!(a.bias[24..], b.bias[24..], "the head did not train");
+        // The 24-channel network cannot train a head it does not have.
+        let no_head = TrainConfig {
+            model: paper,
+            ..cfg
+        };
+        assert!(Trainer::from_model(no_head, &base, stats.n_bar, Par::Seq).is_err());
     }
 
     #[test]
