@@ -300,16 +300,15 @@ mod tests {
         let mut c = SensorClock::new();
         let mut host = 10_000 * MS;
         let mut toh = 100_000_000u32; // 100 s
-        let feed =
-            |c: &mut SensorClock, host: &mut u64, toh: &mut u32, n: usize, delay: u64| {
-                let mut out = Vec::new();
-                for _ in 0..n {
-                    out.push(c.observe(*toh, *host + delay).unwrap());
-                    *host += MS;
-                    *toh += 1000;
-                }
-                out
-            };
+        let feed = |c: &mut SensorClock, host: &mut u64, toh: &mut u32, n: usize, delay: u64| {
+            let mut out = Vec::new();
+            for _ in 0..n {
+                out.push(c.observe(*toh, *host + delay).unwrap());
+                *host += MS;
+                *toh += 1000;
+            }
+            out
+        };
         let a = feed(&mut c, &mut host, &mut toh, 50, 0);
         // a 100 ms stall: the packets come 100 ms late, then the backlog drains
         let b = feed(&mut c, &mut host, &mut toh, 5, 100 * MS);
