@@ -248,7 +248,7 @@ pub(crate) fn validate(lasers: &[LaserGeometry]) -> Result<(), SimError> {
 
 /// `shape` seen from `o`: translated by `-o`, so that a ray from `o` is a ray from the origin.
 #[inline]
-pub(crate) fn shifted(shape: &Shape, o: [f64; 3]) -> Shape {
+pub fn shifted(shape: &Shape, o: [f64; 3]) -> Shape {
     match *shape {
         Shape::Prism { c, half, rot, z } => Shape::Prism {
             c: [c[0] - o[0], c[1] - o[1]],

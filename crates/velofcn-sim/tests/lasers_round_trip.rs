@@ -198,28 +198,6 @@ fn calibrated_simulator_is_deterministic_and_validated() {
     assert!(Simulator::new(bad, 1).is_err());
 }
 
-/// `shape` translated by `-o`.
-fn shifted(shape: Shape, o: [f64; 3]) -> Shape {
-    match shape {
-        Shape::Prism { c, half, rot, z } => Shape::Prism {
-            c: [c[0] - o[0], c[1] - o[1]],
-            half,
-            rot,
-            z: [z[0] - o[2], z[1] - o[2]],
-        },
-        Shape::Cylinder { c, r, z } => Shape::Cylinder {
-            c: [c[0] - o[0], c[1] - o[1]],
-            r,
-            z: [z[0] - o[2], z[1] - o[2]],
-        },
-        Shape::Ellipsoid { c, r, rot } => Shape::Ellipsoid {
-            c: [c[0] - o[0], c[1] - o[1], c[2] - o[2]],
-            r,
-            rot,
-        },
-    }
-}
-
 /// The culled caster (sector bins, laser ranges by elevation, per-laser azimuth checks) finds the same nearest
 /// surface as a brute-force test of every primitive on every ray, for the calibrated sensor (whose rays leave
 /// from their own origins, 10-21 cm above the sensor's, at their own azimuths) and for the ideal one. The
@@ -296,7 +274,7 @@ fn culled_casting_equals_brute_force() {
                 let mut best = f64::INFINITY;
                 let mut on_prim = false;
                 for p in &scene.prims {
-                    let s = shifted(p.shape, o);
+                    let s = velofcn_sim::lasers::shifted(&p.shape, o);
                     let hit = match s {
                         Shape::Ellipsoid { .. } => s.ellipsoid_hit(d),
                         _ => s
