@@ -39,7 +39,7 @@ fn main() {
     // The ideal sensor and the calibrated HDL-64E S2 (per-laser rays, the default).
     for (name, sensor) in [
         ("ideal", SensorConfig::ideal()),
-        ("calibrated HDL-64E S2", SensorConfig::hdl64e_s2()),
+        ("calibrated HDL-64E S2", SensorConfig::default()),
     ] {
         let mut caster = Caster::new(&sensor);
         let mut points = Vec::new();

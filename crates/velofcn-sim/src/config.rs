@@ -147,13 +147,6 @@ fn s2_elevations() -> Vec<f64> {
 }
 
 impl SensorConfig {
-    /// The default sensor: the calibrated lasers of a real HDL-64E S2 ([`HDL64E_S2_LASERS`]: per-laser azimuth
-    /// and elevation corrections, origin offsets, distance biases); `elevations_deg` holds their elevations,
-    /// ascending, for readers that want the rows.
-    pub fn hdl64e_s2() -> Self {
-        Self::default()
-    }
-
     /// The default sensor made ideal: the 64 lasers at [`HDL64E_ELEVATIONS_DEG`] (the sensor facts sheet), all
     /// from the origin, on the column grid, with no corrections.
     pub fn ideal() -> Self {

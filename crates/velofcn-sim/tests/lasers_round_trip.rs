@@ -32,7 +32,7 @@ fn calibration() -> Calibration {
 /// One turn of the calibrated sensor over frame `index`'s street, with where each point came from.
 fn cast_turn(index: u64) -> (Caster, Vec<[f32; 4]>, Vec<RayReturn>) {
     let cfg = SimConfig {
-        sensor: SensorConfig::hdl64e_s2(),
+        sensor: SensorConfig::default(),
         ..SimConfig::default()
     };
     let sim = Simulator::new(cfg.clone(), 21).unwrap();
@@ -131,7 +131,7 @@ fn calibrated_rays_round_trip_through_the_velodyne_decoder() {
 #[test]
 fn calibrated_points_lie_on_their_own_rays() {
     let (caster, points, trace) = cast_turn(5);
-    let n = SensorConfig::hdl64e_s2().firings_per_turn;
+    let n = SensorConfig::default().firings_per_turn;
     let mut by_id = HDL64E_S2_LASERS;
     by_id.sort_by_key(|l| l.id);
     for (p, r) in points.iter().zip(&trace).step_by(97) {
@@ -156,7 +156,7 @@ fn calibrated_points_lie_on_their_own_rays() {
 #[test]
 fn calibrated_simulator_is_deterministic_and_validated() {
     let cfg = SimConfig {
-        sensor: SensorConfig::hdl64e_s2(),
+        sensor: SensorConfig::default(),
         ..SimConfig::default()
     };
     let a = Simulator::new(cfg.clone(), 9).unwrap().frame(2);
@@ -242,7 +242,7 @@ fn culled_casting_equals_brute_force() {
         prims,
         objects: Vec::new(),
     };
-    for mut sensor in [SensorConfig::hdl64e_s2(), SensorConfig::ideal()] {
+    for mut sensor in [SensorConfig::default(), SensorConfig::ideal()] {
         sensor.firings_per_turn = 720;
         sensor.range_noise_sd = 0.0;
         sensor.dropout = 0.0;
