@@ -413,7 +413,8 @@ impl Trainer {
         let mut frame = TrainFrame::default();
         let cb = self.cfg.model.deconv6b.out_channels;
         let (mut gl, mut gb) = (vec![0.0; 2 * n], vec![0.0; cb * n]);
-        let mut probs = vec![0.0; cb * n];
+        // With the front/rear head, the detector reads it as probabilities, as inference gives them.
+        let mut probs = vec![0.0; if cb > ENCODING_LEN { cb * n } else { 0 }];
         let (mut err_sum, mut err_count, mut heading_right) = (0.0, 0usize, 0usize);
         let mut detector = Detector::new(DetectConfig::pipeline())?;
         let mut ap = ApAccumulator::default();
@@ -455,13 +456,15 @@ impl Trainer {
                     }
                 }
             }
-            // The detector reads the front/rear head as probabilities, as inference gives them.
-            probs.copy_from_slice(out.boxes);
-            if cb > ENCODING_LEN {
+            let boxes: &[f32] = if cb > ENCODING_LEN {
+                probs.copy_from_slice(out.boxes);
                 velofcn_fcn::layers::softmax2_in_place(&mut probs[ENCODING_LEN * n..]);
-            }
+                &probs
+            } else {
+                out.boxes
+            };
             let points = velofcn_geom::PointMapRef::new(h, w, &sample.map)?;
-            let dets = detector.detect(points, out.objectness, &probs)?;
+            let dets = detector.detect(points, out.objectness, boxes)?;
             ap.add_frame(dets, &frame.truth.cars, &frame.truth.ignored, 0.7);
             rep.frames += 1;
         }
