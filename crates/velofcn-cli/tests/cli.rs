@@ -162,20 +162,23 @@ fn fixture(rel: &str) -> String {
 fn decode_fails_on_a_calibration_of_another_model_and_on_no_scan() {
     let dir = temp_dir("decode");
     let out = dir.join("out");
+    let decode_err = |source: &str, calib: &str| {
+        run_err(&[
+            "decode",
+            "--source",
+            source,
+            "--calib",
+            calib,
+            "--out",
+            out.to_str().unwrap(),
+        ])
+    };
     let source = format!(
         "pcap:{}",
         fixture("pcap/mrpt_sample_velodyne_vlp16_gps.pcap")
     );
     let calib = fixture("calibration/rosdrivers_64e_s3-xiesc.yaml");
-    let err = run_err(&[
-        "decode",
-        "--source",
-        &source,
-        "--calib",
-        &calib,
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let err = decode_err(&source, &calib);
     assert!(
         err.contains("rosdrivers_64e_s3-xiesc.yaml")
             && err.contains(
@@ -185,15 +188,7 @@ fn decode_fails_on_a_calibration_of_another_model_and_on_no_scan() {
     );
     let source = format!("pcap:{}", fixture("pcap/mrpt_sample_velodyne_hdl32.pcap"));
     let calib = fixture("calibration/rosdrivers_VLP16db.yaml");
-    let err = run_err(&[
-        "decode",
-        "--source",
-        &source,
-        "--calib",
-        &calib,
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let err = decode_err(&source, &calib);
     assert!(
         err.contains("HDL-32E (32 lasers) but the calibration has 16"),
         "{err}"
@@ -206,15 +201,7 @@ fn decode_fails_on_a_calibration_of_another_model_and_on_no_scan() {
     }
     std::fs::write(&empty, header).unwrap();
     let source = format!("pcap:{}", empty.display());
-    let err = run_err(&[
-        "decode",
-        "--source",
-        &source,
-        "--calib",
-        &calib,
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let err = decode_err(&source, &calib);
     assert!(err.contains("no scan written"), "{err}");
     // the right calibration still decodes
     let source = format!(
