@@ -10,7 +10,7 @@ use velofcn_config::PipelineConfig;
 use velofcn_detector::Detector;
 use velofcn_eval::plot::{BevView, BoxLayer, DETECTION, bev_png};
 use velofcn_eval::result_label;
-use velofcn_fcn::{Fcn, InferenceContext, Par};
+use velofcn_fcn::{Fcn, InferenceContext};
 use velofcn_geom::{Box3, Plane, PointMapRef, Projector};
 use velofcn_kitti::{Calib, KITTI_IMAGE_SIZE, Label, ObjectType, read_velodyne, velodyne_scans};
 
@@ -176,11 +176,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut ctx = InferenceContext::new(fcn.config(), 1, rows, cols)
         .with_context(|| format!("the model {} at {rows} x {cols}", model.display()))?;
     let mut detector = Detector::new(cfg.detect)?;
-    let par = if args.threads > 1 {
-        Par::rayon(args.threads)
-    } else {
-        Par::Seq
-    };
+    let par = velofcn_fcn::par_for(args.threads);
     let (data_dir, bev_dir) = (args.out.join("data"), args.out.join("bev"));
     create(&data_dir)?;
     create(&bev_dir)?;

@@ -12,7 +12,7 @@ use velofcn_eval::plot::{Fig1, write_fig1};
 use velofcn_eval::{
     Object, RunNames, evaluate, file_safe, parse_object_line, read_objects, result_label,
 };
-use velofcn_fcn::{Fcn, InferenceContext, Par};
+use velofcn_fcn::{Fcn, InferenceContext};
 use velofcn_geom::{Box3, PLANES, PointMapRef, Projector, ProjectorConfig};
 use velofcn_kitti::{Dataset, KITTI_IMAGE_SIZE, ObjectType};
 
@@ -321,11 +321,7 @@ fn run_model(
     let (rows, cols) = (projector.rows(), projector.cols());
     let mut ctx = InferenceContext::new(fcn.config(), 1, rows, cols)?;
     let mut detector = Detector::new(stage.config)?;
-    let par = if args.threads > 1 {
-        Par::rayon(args.threads)
-    } else {
-        Par::Seq
-    };
+    let par = velofcn_fcn::par_for(args.threads);
     let names = RunNames::new(name, dataset.len(), &stage.suffix);
     let data_dir = args.out.join(names.results_dir());
     std::fs::create_dir_all(&data_dir)

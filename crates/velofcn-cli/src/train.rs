@@ -13,7 +13,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use indicatif::{ProgressBar, ProgressStyle};
-use velofcn_fcn::{Fcn, Par};
+use velofcn_fcn::Fcn;
 use velofcn_geom::Projector;
 use velofcn_train::checkpoint::{self, CheckpointMeta, FORMAT};
 use velofcn_train::{
@@ -213,11 +213,7 @@ pub fn run(a: Args) -> Result<()> {
             .unwrap_or(1),
         n => n,
     };
-    let par = if threads > 1 {
-        Par::rayon(threads)
-    } else {
-        Par::Seq
-    };
+    let par = velofcn_fcn::par_for(threads);
     let resumed = if a.resume {
         let (fcn, opt, meta) =
             checkpoint::load(&stem).with_context(|| format!("resuming {}", stem.display()))?;

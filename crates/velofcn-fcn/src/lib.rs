@@ -58,6 +58,16 @@ pub use config::{
 };
 pub use error::{Error, Result};
 pub use faer::Par;
+
+/// The matrix products' parallelism for `threads` threads: sequential for 0 or 1, otherwise a rayon pool of that
+/// many.
+pub fn par_for(threads: usize) -> Par {
+    if threads > 1 {
+        Par::rayon(threads)
+    } else {
+        Par::Seq
+    }
+}
 pub use infer::{FcnOutput, InferenceContext};
 pub use io::CONFIG_KEY;
 pub use model::{Fcn, Gradients, LayerParams};

@@ -49,11 +49,7 @@ impl Task for Infer {
         let (rows, cols) = (config.projection.rows, config.projection.cols);
         let fcn = load_model(config)?;
         let ctx = InferenceContext::new(fcn.config(), 1, rows, cols)?;
-        let par = if threads > 1 {
-            Par::rayon(threads)
-        } else {
-            Par::Seq
-        };
+        let par = velofcn_fcn::par_for(threads);
         tracing::info!(rows, cols, threads, "network ready");
         Ok(Self {
             fcn,
