@@ -2,6 +2,8 @@
 //! under a unique service prefix, and always kills them.
 #![warn(missing_docs)]
 
+pub mod python;
+
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::sync::Once;

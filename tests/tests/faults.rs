@@ -220,14 +220,10 @@ fn ctrl_c_on_the_launcher_stops_everything_and_leaves_no_shared_memory() {
 #[test]
 fn the_python_consumer_runs_beside_the_pipeline() {
     let _serial = serial();
-    let ok = std::process::Command::new("python3")
-        .args(["-c", "import iceoryx2"])
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if !ok {
-        eprintln!("python3 with the iceoryx2 package not found (pip install iceoryx2): skipped");
+    // The venv with the pinned PyPI packages; skipped only outside CI.
+    let Some(python) = velofcn_tests::python::consumer_python().unwrap() else {
         return;
-    }
+    };
     let p = unique_prefix("python");
     let mut tap = Tap::new(&p).unwrap();
     let _pipeline = start_pipeline(&p, SLOW).unwrap();
@@ -235,7 +231,7 @@ fn the_python_consumer_runs_beside_the_pipeline() {
         .collect(Duration::from_secs(60), |h| h.len() >= 2)
         .unwrap();
     let script = root().join("crates/velofcn-msgs/examples/python/detections_consumer.py");
-    let out = std::process::Command::new("python3")
+    let out = std::process::Command::new(&python)
         .arg(&script)
         .args(["--prefix", &p, "--frames", "3", "--timeout", "60"])
         .output()

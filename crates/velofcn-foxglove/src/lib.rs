@@ -1,0 +1,1 @@
+//! Pipeline frames as Foxglove messages.
