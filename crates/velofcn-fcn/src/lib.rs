@@ -41,6 +41,7 @@ pub mod error;
 mod gemm;
 pub mod im2col;
 mod infer;
+mod infer_sparse;
 mod io;
 pub mod layers;
 mod model;
@@ -48,6 +49,7 @@ mod net;
 #[cfg(test)]
 mod reference;
 mod simd;
+mod sparse;
 pub mod subpixel;
 mod update;
 
@@ -69,6 +71,7 @@ pub fn par_for(threads: usize) -> Par {
     }
 }
 pub use infer::{FcnOutput, InferenceContext};
+pub use infer_sparse::{SparseInferenceContext, SparseStats};
 pub use io::CONFIG_KEY;
 pub use model::{Fcn, Gradients, LayerParams};
 pub use update::{Adam, Sgd};

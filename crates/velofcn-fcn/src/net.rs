@@ -63,6 +63,18 @@ fn max_len<P>(plans: &[Option<P>], len: impl Fn(&P) -> usize) -> usize {
 
 impl Forward {
     pub fn new(config: &FcnConfig, batch: usize, h: usize, w: usize) -> Result<Self> {
+        Self::with_box_head(config, batch, h, w, true)
+    }
+
+    /// [`Forward::new`]; with `box_head == false` the run leaves out deconv5b and deconv6b (their `acts` are
+    /// allocated but not written; the sparse head computes them where they are read) and deconv5a runs alone.
+    pub fn with_box_head(
+        config: &FcnConfig,
+        batch: usize,
+        h: usize,
+        w: usize,
+        box_head: bool,
+    ) -> Result<Self> {
         if batch == 0 {
             return Err(Error::Config("batch must be >= 1".into()));
         }
@@ -71,7 +83,7 @@ impl Forward {
             .iter()
             .map(|s| vec![0.0; batch * s.cout() * s.ho * s.wo])
             .collect();
-        let pair = pairable(config);
+        let pair = box_head && pairable(config);
         let plans: Vec<Option<DeconvPlan>> = LAYERS
             .iter()
             .zip(&shapes)
@@ -85,6 +97,7 @@ impl Forward {
                     Some(DeconvPlan::new(&LayerShape { spec, ..*s }))
                 }
                 LayerId::Deconv5b if pair => None,
+                LayerId::Deconv5b | LayerId::Deconv6b if !box_head => None,
                 _ => id.is_deconv().then(|| DeconvPlan::new(s)),
             })
             .collect();
@@ -174,7 +187,7 @@ impl Forward {
             };
             match (&self.plans[li], &self.convs[li]) {
                 (None, None) => {
-                    // deconv5b, computed with deconv5a.
+                    // deconv5b computed with deconv5a, or the box head left to the sparse head.
                     self.times[li] = 0.0;
                     continue;
                 }

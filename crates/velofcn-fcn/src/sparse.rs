@@ -1,0 +1,324 @@
+//! A transposed convolution evaluated only at a list of output cells (the sparse box head).
+//!
+//! Output cell `(oy, ox)` with `oy = qy*sh + ry`, `ox = qx*sw + rx` belongs to phase `(ry, rx)`. Its value is
+//! `bias + sum_taps W[ci, co, ky, kx] * x[ci, qy + dy, qx + dx]` over the taps of that phase: `ky = (ry + ph) mod
+//! sh (+ sh, ...)` with `dy = (ry + ph - ky) / sh` (exact), the same for `kx`, as in [`crate::subpixel`]; inputs
+//! outside the map read 0. Per phase the weights are packed as one `[cout, taps*cin]` matrix, the cells' inputs
+//! are gathered into `[taps*cin, cells]` in chunks of [`CHUNK`] cells, and one GEMM gives their outputs, which are
+//! scattered into the layer's dense `[cout, ho, wo]` buffer. Cells not in the list are not written.
+//!
+//! The cost is `cells * cout * taps * cin` multiply-adds, against `ho * wo * cout * taps * cin` for the dense
+//! layer. Every buffer is allocated in [`SparseDeconv::new`]; [`SparseDeconv::run`] allocates nothing.
+
+use crate::config::LayerShape;
+use crate::gemm::{gemm, rm, rm_mut};
+use crate::simd::act;
+use faer::Par;
+
+/// Cells per gather and GEMM.
+pub(crate) const CHUNK: usize = 256;
+
+/// One kernel tap of a phase: weight indices and the input offset relative to `(qy, qx)`.
+#[derive(Clone, Copy, Debug)]
+struct Tap {
+    ky: usize,
+    kx: usize,
+    dy: isize,
+    dx: isize,
+}
+
+#[derive(Clone, Debug)]
+struct Phase {
+    taps: Vec<Tap>,
+    /// Offset of the phase's `[cout, taps*cin]` block in the packed weights.
+    w_off: usize,
+}
+
+/// Taps of one output phase along one dimension: `(k, d)` with input index `q + d`.
+fn taps_1d(r: usize, k: usize, s: usize, p: usize) -> Vec<(usize, isize)> {
+    (0..k)
+        .filter(|&kk| (r + p + s * k - kk).is_multiple_of(s))
+        .map(|kk| (kk, (r as isize + p as isize - kk as isize) / s as isize))
+        .collect()
+}
+
+/// One transposed conv layer, planned for evaluation at chosen output cells.
+#[derive(Clone, Debug)]
+pub(crate) struct SparseDeconv {
+    cin: usize,
+    cout: usize,
+    hi: usize,
+    wi: usize,
+    wo: usize,
+    hw_out: usize,
+    sh: usize,
+    sw: usize,
+    kh: usize,
+    kw: usize,
+    phases: Vec<Phase>,
+    /// Packed weights, phase after phase.
+    wp: Vec<f32>,
+    /// Per phase, the output cells (`oy * wo + ox`) of the current run.
+    cells: Vec<Vec<u32>>,
+    /// Gather buffer `[taps*cin, CHUNK]`, GEMM output `[cout, CHUNK]`, input offsets `[taps, CHUNK]`.
+    x: Vec<f32>,
+    y: Vec<f32>,
+    base: Vec<Option<usize>>,
+}
+
+impl SparseDeconv {
+    /// Plans the deconv layer `s`.
+    pub fn new(s: &LayerShape) -> Self {
+        let sp = s.spec;
+        let ([kh, kw], [sh, sw], [ph, pw]) = (sp.kernel, sp.stride, sp.padding);
+        let mut phases = Vec::with_capacity(sh * sw);
+        let mut w_off = 0;
+        for ry in 0..sh {
+            let ty = taps_1d(ry, kh, sh, ph);
+            for rx in 0..sw {
+                let tx = taps_1d(rx, kw, sw, pw);
+                let taps: Vec<Tap> = ty
+                    .iter()
+                    .flat_map(|&(ky, dy)| tx.iter().map(move |&(kx, dx)| Tap { ky, kx, dy, dx }))
+                    .collect();
+                let len = s.cout() * taps.len() * s.cin;
+                phases.push(Phase { taps, w_off });
+                w_off += len;
+            }
+        }
+        let max_taps = phases.iter().map(|p| p.taps.len()).max().unwrap_or(0);
+        let hw_out = s.ho * s.wo;
+        let per_phase = hw_out.div_ceil(sh * sw) + s.wo;
+        Self {
+            cin: s.cin,
+            cout: s.cout(),
+            hi: s.hi,
+            wi: s.wi,
+            wo: s.wo,
+            hw_out,
+            sh,
+            sw,
+            kh,
+            kw,
+            phases,
+            wp: vec![0.0; w_off],
+            cells: (0..sh * sw)
+                .map(|_| Vec::with_capacity(per_phase))
+                .collect(),
+            x: vec![0.0; max_taps * s.cin * CHUNK],
+            y: vec![0.0; s.cout() * CHUNK],
+            base: vec![None; max_taps * CHUNK],
+        }
+    }
+
+    /// Packs `w` (`[cin, cout, kh, kw]`, the ONNX ConvTranspose layout) into the per-phase matrices.
+    pub fn pack(&mut self, w: &[f32]) {
+        let (cin, cout, kh, kw) = (self.cin, self.cout, self.kh, self.kw);
+        debug_assert_eq!(w.len(), cin * cout * kh * kw);
+        for p in &self.phases {
+            let k = p.taps.len() * cin;
+            for co in 0..cout {
+                let row = &mut self.wp[p.w_off + co * k..p.w_off + (co + 1) * k];
+                for (t, tap) in p.taps.iter().enumerate() {
+                    for ci in 0..cin {
+                        row[t * cin + ci] = w[((ci * cout + co) * kh + tap.ky) * kw + tap.kx];
+                    }
+                }
+            }
+        }
+    }
+
+    /// Forgets the cells of the previous run.
+    pub fn clear(&mut self) {
+        for c in &mut self.cells {
+            c.clear();
+        }
+    }
+
+    /// Adds output cell `k` (`oy * wo + ox`, `k < ho * wo`) to this run.
+    pub fn push(&mut self, k: usize) {
+        let (oy, ox) = (k / self.wo, k % self.wo);
+        let p = (oy % self.sh) * self.sw + ox % self.sw;
+        self.cells[p].push(k as u32);
+    }
+
+    /// Number of cells of this run.
+    pub fn len(&self) -> usize {
+        self.cells.iter().map(Vec::len).sum()
+    }
+
+    /// Calls `f` with every in-map input cell (`iy * wi + ix`) that output cell `k` reads.
+    pub fn inputs_of(&self, k: usize, mut f: impl FnMut(usize)) {
+        let (oy, ox) = (k / self.wo, k % self.wo);
+        let p = &self.phases[(oy % self.sh) * self.sw + ox % self.sw];
+        for tap in &p.taps {
+            if let Some(i) = self.input_at(oy / self.sh, ox / self.sw, tap) {
+                f(i);
+            }
+        }
+    }
+
+    fn input_at(&self, qy: usize, qx: usize, tap: &Tap) -> Option<usize> {
+        let iy = qy as isize + tap.dy;
+        let ix = qx as isize + tap.dx;
+        (iy >= 0 && ix >= 0 && (iy as usize) < self.hi && (ix as usize) < self.wi)
+            .then(|| iy as usize * self.wi + ix as usize)
+    }
+
+    /// Computes the layer at the pushed cells into `out` (`[cout, ho*wo]`), with `bias` and an optional ReLU;
+    /// the input is the channel concatenation of `sources` (each `[channels, hi*wi]`, channels summing to
+    /// `cin`).
+    pub fn run(&mut self, sources: &[&[f32]], bias: &[f32], relu: bool, out: &mut [f32], par: Par) {
+        let (cin, cout, plane) = (self.cin, self.cout, self.hi * self.wi);
+        debug_assert_eq!(sources.iter().map(|s| s.len()).sum::<usize>(), cin * plane);
+        debug_assert_eq!(out.len(), cout * self.hw_out);
+        for pi in 0..self.phases.len() {
+            let ntaps = self.phases[pi].taps.len();
+            let k = ntaps * cin;
+            let n_cells = self.cells[pi].len();
+            let mut start = 0;
+            while start < n_cells {
+                let nc = CHUNK.min(n_cells - start);
+                // Input offsets of every (tap, cell).
+                for t in 0..ntaps {
+                    let tap = self.phases[pi].taps[t];
+                    for j in 0..nc {
+                        let c = self.cells[pi][start + j] as usize;
+                        let (qy, qx) = (c / self.wo / self.sh, c % self.wo / self.sw);
+                        self.base[t * CHUNK + j] = self.input_at(qy, qx, &tap);
+                    }
+                }
+                // Gather: row t*cin + ci, one column per cell.
+                for t in 0..ntaps {
+                    let base = &self.base[t * CHUNK..t * CHUNK + nc];
+                    let mut ci = 0;
+                    for src in sources {
+                        for ch in src.chunks_exact(plane) {
+                            let row = &mut self.x[(t * cin + ci) * nc..(t * cin + ci + 1) * nc];
+                            for (x, b) in row.iter_mut().zip(base) {
+                                *x = b.map_or(0.0, |i| ch[i]);
+                            }
+                            ci += 1;
+                        }
+                    }
+                }
+                let w = &self.wp[self.phases[pi].w_off..self.phases[pi].w_off + cout * k];
+                gemm(
+                    rm_mut(&mut self.y, cout, nc),
+                    false,
+                    rm(w, cout, k),
+                    rm(&self.x, k, nc),
+                    par,
+                );
+                for co in 0..cout {
+                    let o = &mut out[co * self.hw_out..(co + 1) * self.hw_out];
+                    let y = &self.y[co * nc..(co + 1) * nc];
+                    for (j, &v) in y.iter().enumerate() {
+                        o[self.cells[pi][start + j] as usize] = act(v + bias[co], relu);
+                    }
+                }
+                start += nc;
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ConvSpec;
+    use crate::reference::deconv;
+
+    fn shape(cin: usize, cout: usize, k: [usize; 2], s: [usize; 2], p: [usize; 2]) -> LayerShape {
+        let (hi, wi) = (5, 7);
+        LayerShape {
+            spec: ConvSpec {
+                out_channels: cout,
+                kernel: k,
+                stride: s,
+                padding: p,
+            },
+            cin,
+            hi,
+            wi,
+            ho: (hi - 1) * s[0] + k[0] - 2 * p[0],
+            wo: (wi - 1) * s[1] + k[1] - 2 * p[1],
+        }
+    }
+
+    fn values(n: usize, seed: u32) -> Vec<f32> {
+        (0..n)
+            .map(|i| {
+                ((i as u32).wrapping_mul(2654435761).wrapping_add(seed) % 1000) as f32 / 500.0 - 1.0
+            })
+            .collect()
+    }
+
+    /// At every chosen cell the sparse layer equals the dense (GEMM + col2im) reference; other cells are
+    /// untouched; the input may come from two sources.
+    #[test]
+    fn equals_the_dense_layer_at_the_chosen_cells() {
+        for (k, s, p) in [
+            ([4, 8], [2, 4], [1, 2]),
+            ([4, 4], [2, 2], [1, 1]),
+            ([3, 3], [2, 2], [1, 1]),
+            ([3, 5], [1, 2], [1, 2]),
+        ] {
+            let sh = shape(6, 5, k, s, p);
+            let (plane, n_out) = (sh.hi * sh.wi, sh.ho * sh.wo);
+            let x = values(sh.cin * plane, 7);
+            let w = values(sh.cin * sh.cout() * k[0] * k[1], 3);
+            let b = values(sh.cout(), 11);
+            let dense = deconv(&sh, &x, &w, &b);
+            let mut sp = SparseDeconv::new(&sh);
+            sp.pack(&w);
+            sp.clear();
+            let chosen: Vec<usize> = (0..n_out).filter(|c| c % 3 != 1).collect();
+            for &c in &chosen {
+                sp.push(c);
+            }
+            assert_eq!(sp.len(), chosen.len());
+            let mut out = vec![f32::NAN; dense.len()];
+            let (a, bsrc) = x.split_at(2 * plane);
+            sp.run(&[a, bsrc], &b, false, &mut out, Par::Seq);
+            for co in 0..sh.cout() {
+                for c in 0..n_out {
+                    let (got, want) = (out[co * n_out + c], dense[co * n_out + c]);
+                    if c % 3 == 1 {
+                        assert!(got.is_nan(), "cell {c} was written");
+                    } else {
+                        assert!(
+                            (got - want).abs() <= 1e-5 * (1.0 + want.abs()),
+                            "{k:?} {s:?} cell {c}: {got} vs {want}"
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    /// The inputs a cell reads are exactly those whose change changes its output.
+    #[test]
+    fn inputs_of_lists_the_receptive_field() {
+        let sh = shape(1, 1, [4, 8], [2, 4], [1, 2]);
+        let (plane, n_out) = (sh.hi * sh.wi, sh.ho * sh.wo);
+        let w = vec![1.0; sh.cin * sh.cout() * 32];
+        let mut sp = SparseDeconv::new(&sh);
+        sp.pack(&w);
+        for c in [0, 5, n_out / 2 + 3, n_out - 1] {
+            let mut listed = Vec::new();
+            sp.inputs_of(c, |i| listed.push(i));
+            listed.sort_unstable();
+            let mut seen = Vec::new();
+            for i in 0..plane {
+                let mut x = vec![0.0; plane];
+                x[i] = 1.0;
+                let y = deconv(&sh, &x, &w, &[0.0]);
+                if y[c] != 0.0 {
+                    seen.push(i);
+                }
+            }
+            assert_eq!(listed, seen, "cell {c}");
+        }
+    }
+}
