@@ -111,15 +111,7 @@ fn wrong_lengths_are_errors() {
     let (mut obj, mut boxes) = (vec![0.0; lo], vec![0.0; lb]);
     let input = noise(2 * h * w, 1);
     let err = sparse
-        .forward_into(
-            &fcn,
-            &input,
-            &vec![1.0; 3],
-            0.5,
-            &mut obj,
-            &mut boxes,
-            Par::Seq,
-        )
+        .forward_into(&fcn, &input, &[1.0; 3], 0.5, &mut obj, &mut boxes, Par::Seq)
         .unwrap_err();
     assert!(matches!(err, Error::Shape { what: "valid", .. }), "{err}");
     let err = sparse
