@@ -234,6 +234,8 @@ pub(crate) fn validate(c: &PipelineConfig, file: &Path) -> Checked {
     l.count_within("healthy_after_ms", lc.healthy_after_ms, 0, 3_600_000)?;
     l.count_within("stop_timeout_ms", lc.stop_timeout_ms, 0, 600_000)?;
 
+    bridge(&t("bridge"), &c.bridge)?;
+
     // The detector's own checks, as a backstop for a field added there and not here.
     if let Err(e) = dc.validate() {
         return Err(d.fail_detector(e));
@@ -242,6 +244,49 @@ pub(crate) fn validate(c: &PipelineConfig, file: &Path) -> Checked {
         return Err(k.fail_detector(e));
     }
     Ok(())
+}
+
+/// Whether `e` is `tcp/HOST:PORT` (HOST a name, an IPv4 address or a bracketed IPv6 one).
+fn tcp_endpoint(e: &str) -> bool {
+    let Some((host, port)) = e.strip_prefix("tcp/").and_then(|a| a.rsplit_once(':')) else {
+        return false;
+    };
+    let host_ok = !host.is_empty()
+        && host
+            .chars()
+            .all(|ch| ch.is_ascii_alphanumeric() || "-._[]:".contains(ch));
+    host_ok && port.parse::<u16>().is_ok_and(|p| p > 0)
+}
+
+/// `[bridge]`: endpoints are `tcp/HOST:PORT`; a peer listens somewhere (an empty list would let
+/// Zenoh pick its default, every interface), a client connects somewhere and listens nowhere.
+fn bridge(b: &Table<'_>, c: &crate::BridgeConfig) -> Checked {
+    for (key, list) in [("listen", &c.listen), ("connect", &c.connect)] {
+        if list.len() > 16 {
+            return Err(b.fail(key, list, "at most 16 endpoints"));
+        }
+        if let Some(e) = list.iter().find(|e| !tcp_endpoint(e)) {
+            return Err(b.fail(key, e, "must be tcp/HOST:PORT"));
+        }
+    }
+    match c.mode {
+        crate::ZenohMode::Peer if c.listen.is_empty() => {
+            return Err(b.fail("listen", &c.listen, "a peer needs at least one endpoint"));
+        }
+        crate::ZenohMode::Client if c.connect.is_empty() => {
+            return Err(b.fail(
+                "connect",
+                &c.connect,
+                "a client needs a router to connect to",
+            ));
+        }
+        crate::ZenohMode::Client if !c.listen.is_empty() => {
+            return Err(b.fail("listen", &c.listen, "must be [] in client mode"));
+        }
+        _ => {}
+    }
+    b.count_within("points_stride", u64::from(c.points_stride), 1, 1024)?;
+    b.count_within("stats_interval_ms", c.stats_interval_ms, 100, 3_600_000)
 }
 
 impl Table<'_> {
