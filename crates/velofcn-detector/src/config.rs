@@ -1,5 +1,6 @@
 //! Settings of the detection stage (the `[detect]` table of the pipeline TOML).
 
+use crate::confidence::ConfidenceConfig;
 use crate::error::{Result, invalid};
 use crate::fit::PointFitConfig;
 use crate::rank::RankConfig;
@@ -61,6 +62,9 @@ pub struct DetectConfig {
     /// Not in the paper; the paper's count by default. How detections are scored, and whether overlapping ones
     /// are dropped (the `[detect.rank]` table; see [`RankConfig`]).
     pub rank: RankConfig,
+    /// Not in the paper; none by default (the confidence is then the pick's vehicle probability). The calibration
+    /// of the score into a confidence in [0, 1] (the `[detect.confidence]` table; see [`ConfidenceConfig`]).
+    pub confidence: ConfidenceConfig,
 }
 
 /// A bound on the size of a vehicle box. Not in the paper: after the point fit, a box on a wall or a hedge takes
@@ -132,6 +136,7 @@ impl Default for DetectConfig {
             fit: PointFitConfig::default(),
             size_gate: SizeGate::default(),
             rank: RankConfig::default(),
+            confidence: ConfidenceConfig::default(),
         }
     }
 }
@@ -206,6 +211,7 @@ impl DetectConfig {
             ));
         }
         self.size_gate.validate()?;
+        self.confidence.validate()?;
         self.rank.validate()?;
         self.fit.validate()
     }

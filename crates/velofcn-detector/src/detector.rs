@@ -99,7 +99,7 @@ impl Detector {
     /// With the front/rear planes (not in the paper), each detection's heading is then resolved last: the mean of
     /// its support's flip probabilities picks the canonical heading of the final box or its half-turn, and gives
     /// [`Detection::heading_confidence`]. Without them the heading is the corners' (up to a half-turn) and the
-    /// confidence 0.5.
+    /// confidence 0.5. Last, each score is mapped to [`Detection::confidence`] by the `confidence` table.
     ///
     /// Returns an error only when the objectness or box buffer's length does not match the point map's shape.
     pub fn detect(
@@ -167,6 +167,7 @@ impl Detector {
                 .iter_mut()
                 .for_each(|d| d.heading_confidence = 0.5);
         }
+        self.calibrate();
         self.stats.detections = self.detections.len();
         Ok(&self.detections)
     }
@@ -191,7 +192,17 @@ impl Detector {
         self.detections
             .iter_mut()
             .for_each(|d| d.heading_confidence = 0.5);
+        self.calibrate();
         &self.detections
+    }
+
+    /// Each detection's confidence from its final score (`[detect.confidence]`; the pick's vehicle probability
+    /// without a table).
+    fn calibrate(&mut self) {
+        let table = &self.config.confidence;
+        for d in &mut self.detections {
+            d.confidence = table.confidence(d.score, d.objectness);
+        }
     }
 
     fn collect_candidates(
@@ -371,6 +382,7 @@ impl Detector {
                 num_points: support,
                 // Until `resolve_heading`: the support's mean flip probability.
                 heading_confidence: (flips / f64::from(support)) as f32,
+                confidence: candidates[i].objectness,
                 class: DetectionClass::Vehicle,
             });
         }

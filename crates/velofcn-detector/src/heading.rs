@@ -35,6 +35,7 @@ mod tests {
             objectness: 1.0,
             num_points: 1,
             heading_confidence: flip,
+            confidence: 0.5,
             class: DetectionClass::Vehicle,
         }
     }

@@ -14,7 +14,8 @@
 //!    sensor-facing faces are refitted to the scan's points inside it ([`PointFitConfig`]).
 //!    Then, optionally (`[detect.size_gate]`), boxes without a car's length and width are dropped ([`SizeGate`]).
 //!    Then, optionally (`[detect.rank]`), detections are rescored by the purity of their box and overlapping
-//!    ones dropped ([`RankConfig`]).
+//!    ones dropped ([`RankConfig`]). Last, each score is mapped to a calibrated confidence in [0, 1]
+//!    (`[detect.confidence]`, [`ConfidenceConfig`]).
 //! 4. **Tracking.** [`Tracker`] follows AB3DMOT: a constant-velocity Kalman filter on
 //!    `(x, y, z, yaw, l, w, h)` with velocities, Hungarian assignment (pathfinding's `kuhn_munkres`) on BEV IoU
 //!    or centre distance with a gate, birth after `min_hits`, death after `max_age`, stable ids.
@@ -34,6 +35,7 @@
 //! ```
 #![warn(missing_docs)]
 
+mod confidence;
 mod config;
 mod detector;
 mod error;
@@ -47,6 +49,7 @@ mod score_order;
 mod tracker;
 mod types;
 
+pub use confidence::{ConfidenceConfig, MAX_KNOTS, TableError};
 pub use config::{DetectConfig, Refine, SizeGate};
 pub use detector::Detector;
 pub use error::{DetectError, Result};

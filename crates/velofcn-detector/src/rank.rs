@@ -164,6 +164,7 @@ mod tests {
             objectness: 0.9,
             num_points: support,
             heading_confidence: 0.5,
+            confidence: 0.5,
             class: crate::DetectionClass::Vehicle,
         }
     }

@@ -30,6 +30,10 @@ pub struct Detection {
     /// averaged over the support. 0.5 when the box map has no front/rear planes; `bbox.yaw` is then the heading
     /// of the network's corners, known up to a half-turn.
     pub heading_confidence: f32,
+    /// Probability, in [0, 1], that the box is a true car (BEV IoU with a ground-truth car's box at least the
+    /// table's `bev_iou`, 0.7): `score` mapped through the `[detect.confidence]` table ([`crate::ConfidenceConfig`],
+    /// fitted on simulated tuning frames). Without a table, uncalibrated: `objectness`.
+    pub confidence: f32,
     /// The class.
     pub class: DetectionClass,
 }

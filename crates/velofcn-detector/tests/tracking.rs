@@ -160,6 +160,7 @@ fn det(b: Box3) -> Detection {
         objectness: 0.9,
         num_points: 40,
         heading_confidence: 0.5,
+        confidence: 0.5,
         class: DetectionClass::Vehicle,
     }
 }

@@ -3,8 +3,9 @@
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Version of the message layout. Bumped on any change of a `#[repr(C)]` type in this crate; a
-/// consumer rejects samples of another version.
-pub const SCHEMA_VERSION: u32 = 2;
+/// consumer rejects samples of another version. 3: `Detection::confidence` added (after
+/// `heading_confidence`; `Detection` 40 -> 44 bytes, `Track` 64 -> 72).
+pub const SCHEMA_VERSION: u32 = 3;
 
 /// Number of stage slots in a [`FrameHeader`] (three are used: ingest, infer, detect).
 pub const MAX_STAGES: usize = 4;

@@ -37,6 +37,13 @@ pub struct Detection {
     /// way; 0.5 when the model has no such head (the heading is then known up to a half-turn). For a track, its
     /// votes summed over its detections.
     pub heading_confidence: f32,
+    /// Probability, in [0, 1], that this box is a true car: that it overlaps a ground-truth car's box with a
+    /// bird's-eye-view IoU of at least 0.7 (KITTI's Car criterion), as Autoware's `existence_probability`. It is
+    /// `score` mapped through the monotone calibration table of `[detect.confidence]`
+    /// (`velofcn_detector::ConfidenceConfig`, fitted on simulated tuning frames by `velofcn calibrate`), so it
+    /// orders detections as `score` does. Without a table it is uncalibrated: the vehicle probability of the
+    /// picked cell. For a track, the confidence of the last detection matched to it.
+    pub confidence: f32,
 }
 
 /// The detections of one frame.

@@ -52,7 +52,8 @@ fn rust_layout() -> Vec<(String, usize)> {
         yaw,
         score,
         support,
-        heading_confidence
+        heading_confidence,
+        confidence
     });
     ty!(Detections {
         count,

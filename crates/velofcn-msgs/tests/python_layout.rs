@@ -71,4 +71,8 @@ fn python_mirrors_match_rust() {
     )));
     assert!(text.contains(&format!("items={}", std::mem::offset_of!(Tracks, items))));
     assert!(text.contains(&format!("vx={}", std::mem::offset_of!(Track, vx))));
+    assert!(text.contains(&format!(
+        "confidence={}",
+        std::mem::offset_of!(Detection, confidence)
+    )));
 }

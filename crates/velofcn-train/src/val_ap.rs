@@ -107,6 +107,7 @@ mod tests {
             objectness: 0.9,
             num_points: 10,
             heading_confidence: 0.5,
+            confidence: 0.5,
             class: DetectionClass::Vehicle,
         }
     }

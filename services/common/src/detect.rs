@@ -31,7 +31,13 @@ pub struct Detect {
 }
 
 /// A box as the message's fields (centre, size, yaw; metres and radians, lidar frame).
-fn box_msg(b: &Box3, score: f32, support: u32, heading_confidence: f32) -> Detection {
+fn box_msg(
+    b: &Box3,
+    score: f32,
+    support: u32,
+    heading_confidence: f32,
+    confidence: f32,
+) -> Detection {
     Detection {
         x: b.center.x as f32,
         y: b.center.y as f32,
@@ -43,19 +49,27 @@ fn box_msg(b: &Box3, score: f32, support: u32, heading_confidence: f32) -> Detec
         score,
         support,
         heading_confidence,
+        confidence,
     }
 }
 
 /// A library detection as a message.
 pub fn to_msg(d: &velofcn_detector::Detection) -> Detection {
-    box_msg(&d.bbox, d.score, d.num_points, d.heading_confidence)
+    box_msg(
+        &d.bbox,
+        d.score,
+        d.num_points,
+        d.heading_confidence,
+        d.confidence,
+    )
 }
 
-/// A library track as a message (its box's score is 1, its support the track's hits).
+/// A library track as a message (its box's score is 1, its support the track's hits, its confidence the last
+/// matched detection's).
 pub fn track_msg(t: &velofcn_detector::Track) -> Track {
     Track {
         id: t.id,
-        bbox: box_msg(&t.bbox, 1.0, t.hits, t.heading_confidence),
+        bbox: box_msg(&t.bbox, 1.0, t.hits, t.heading_confidence, t.confidence),
         vx: t.velocity.x as f32,
         vy: t.velocity.y as f32,
         age: t.age,

@@ -147,6 +147,8 @@ pub struct Track {
     /// Probability that the vehicle faces along `bbox.yaw`, from its detections' front/rear votes; 0.5 when none
     /// had any.
     pub heading_confidence: f32,
+    /// The [`Detection::confidence`] of the last detection matched to it (a coasting track keeps it).
+    pub confidence: f32,
 }
 
 /// Bound on one detection's front/rear log-odds, and on a track's sum of them.
@@ -172,6 +174,8 @@ struct State {
     misses: u32,
     /// Log-odds that the vehicle faces along the state's heading.
     facing: f64,
+    /// The confidence of the last matched detection.
+    confidence: f32,
 }
 
 /// Counts of the tracker's inputs.
@@ -290,6 +294,7 @@ impl Tracker {
                         t.kf.turn();
                         t.facing = -t.facing;
                     }
+                    t.confidence = d.confidence;
                     t.hits += 1;
                     t.streak += 1;
                     t.misses = 0;
@@ -321,6 +326,7 @@ impl Tracker {
                 streak: 1,
                 misses: 0,
                 facing: v.abs(),
+                confidence: d.confidence,
             });
         }
         self.tracks.retain(|t| t.misses <= cfg.max_age);
@@ -343,6 +349,7 @@ impl Tracker {
                     hits: t.hits,
                     misses: t.misses,
                     heading_confidence: (1.0 / (1.0 + (-t.facing).exp())) as f32,
+                    confidence: t.confidence,
                 });
             }
         }

@@ -9,6 +9,7 @@ fn det(x: f64, y: f64) -> Detection {
         objectness: 1.0,
         num_points: 50,
         heading_confidence: 0.5,
+        confidence: 0.5,
         class: DetectionClass::Vehicle,
     }
 }

@@ -65,7 +65,7 @@ def main() -> int:
             print(f"frame {h.seq}: {n} detections, sensor->here {e2e_ms:.1f} ms ({stages})")
             for b in d.items[:n]:
                 print(f"  x={b.x:.1f} y={b.y:.1f} z={b.z:.1f} l={b.length:.1f} w={b.width:.1f} "
-                      f"h={b.height:.1f} yaw={b.yaw:.2f} score={b.score:.2f}")
+                      f"h={b.height:.1f} yaw={b.yaw:.2f} score={b.score:.2f} confidence={b.confidence:.2f}")
             seen += 1
             sys.stdout.flush()
     return 0

@@ -6,7 +6,7 @@ crates/velofcn-msgs/tests/python_layout.rs runs `python3 velofcn_msgs.py` and co
 
 import ctypes
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 MAX_STAGES = 4
 MAX_DETECTIONS = 128
 MAX_TRACKS = 128
@@ -71,6 +71,7 @@ class Detection(ctypes.Structure):
         ("score", ctypes.c_float),
         ("support", ctypes.c_uint32),
         ("heading_confidence", ctypes.c_float),
+        ("confidence", ctypes.c_float),
     ]
 
     @staticmethod

@@ -110,10 +110,13 @@ fn a_box_map_of_other_dimensions_than_its_point_map_is_rejected() {
 #[test]
 fn messages_carry_the_library_boxes() {
     let b = Box3::new(nalgebra::Vector3::new(1.0, 2.0, 3.0), 4.0, 1.8, 1.5, 0.25);
-    let m = box_msg(&b, 7.5, 42, 0.875);
+    let m = box_msg(&b, 7.5, 42, 0.875, 0.625);
     assert_eq!(
         (m.x, m.y, m.z, m.length, m.width, m.height, m.yaw),
         (1.0, 2.0, 3.0, 4.0, 1.8, 1.5, 0.25)
     );
-    assert_eq!((m.score, m.support, m.heading_confidence), (7.5, 42, 0.875));
+    assert_eq!(
+        (m.score, m.support, m.heading_confidence, m.confidence),
+        (7.5, 42, 0.875, 0.625)
+    );
 }
