@@ -236,60 +236,8 @@ pub struct PipelineConfig {
     pub launch: LaunchConfig,
     /// Tracing.
     pub tracing: TracingConfig,
-/// The Zenoh session mode of the bridge (`[bridge] mode`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
-#[serde(rename_all = "lowercase")]
-pub enum ZenohMode {
-    /// A peer: listens on `listen` and connects to `connect`; other peers or a router reach it.
-    #[default]
-    Peer,
-    /// A client of the router(s) in `connect`; listens on nothing.
-    Client,
-}
-
-/// `[bridge]`: `velofcn-bridge`, detections and tracks from iceoryx2 to Zenoh (started by
-/// `velofcn launch` when `enabled`). The default is loopback only: a peer listening on
-/// `tcp/127.0.0.1:7447`, no multicast scouting, no gossip. Endpoints are `tcp/HOST:PORT` (the only
-/// transport built in).
-#[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct BridgeConfig {
-    /// Whether `velofcn launch` starts the bridge. Default `false`.
-    pub enabled: bool,
-    /// Zenoh mode.
-    pub mode: ZenohMode,
-    /// Endpoints the session listens on (exactly these: none in client mode).
-    pub listen: Vec<String>,
-    /// Endpoints of routers or peers to connect to (retried while unreachable).
-    pub connect: Vec<String>,
-    /// Zenoh's UDP multicast scouting (224.0.0.224:7446, on the LAN). Default `false`.
-    pub multicast_scouting: bool,
-    /// Zenoh's gossip scouting (peers tell each other the locators they know). Default `false`.
-    pub gossip: bool,
-    /// Also publish a decimated point map on `velofcn/<prefix>/points`. Default `false`.
-    pub points: bool,
-    /// Points: every `points_stride`-th valid cell of the point map.
-    pub points_stride: u32,
-    /// How often the bridge logs its counters, milliseconds.
-    pub stats_interval_ms: u64,
-}
-
-impl Default for BridgeConfig {
-    fn default() -> Self {
-        Self {
-            enabled: false,
-            mode: ZenohMode::Peer,
-            listen: vec!["tcp/127.0.0.1:7447".into()],
-            connect: Vec::new(),
-            multicast_scouting: false,
-            gossip: false,
-            points: false,
-            points_stride: 4,
-            stats_interval_ms: 10_000,
-        }
-    }
-}
-
+    /// The Zenoh bridge.
+    pub bridge: BridgeConfig,
 }
 
 /// A config that could not be loaded.
@@ -314,8 +262,6 @@ pub enum ConfigError {
         /// `[table] key = value`.
         setting: String,
         /// The range it must be in.
-    /// The Zenoh bridge.
-    pub bridge: BridgeConfig,
         reason: String,
     },
     /// The TOML is malformed, has an unknown key or a wrong type (the message names the key
@@ -596,52 +542,3 @@ mod tests {
         );
     }
 }
-    #[test]
-    fn bridge_table_parses_and_is_checked() {
-        let file = Path::new("config/pipeline.toml");
-        let c = PipelineConfig::parse(
-            "[bridge]\nenabled = true\nmode = \"client\"\nlisten = []\nconnect = [\"tcp/10.0.0.2:7447\"]\n",
-        )
-        .unwrap();
-        assert!(c.bridge.enabled && c.bridge.mode == ZenohMode::Client);
-        c.validate(file).unwrap();
-        assert!(PipelineConfig::parse("[bridge]\nmode = \"router\"\n").is_err());
-        let e = PipelineConfig::parse("[bridge]\nscouting = true\n").unwrap_err();
-        assert!(e.contains("scouting"), "{e}");
-        let bad = |text: &str| {
-            PipelineConfig::parse(text)
-                .unwrap()
-                .validate(file)
-                .unwrap_err()
-                .to_string()
-        };
-        assert_eq!(
-            bad("[bridge]\nlisten = [\"udp/127.0.0.1:7447\"]\n"),
-            "config/pipeline.toml: [bridge] listen = \"udp/127.0.0.1:7447\": must be tcp/HOST:PORT"
-        );
-        assert_eq!(
-            bad("[bridge]\nconnect = [\"tcp/127.0.0.1:99999\"]\n"),
-            "config/pipeline.toml: [bridge] connect = \"tcp/127.0.0.1:99999\": must be tcp/HOST:PORT"
-        );
-        assert!(
-            bad("[bridge]\nmode = \"client\"\nlisten = []\n")
-                .starts_with("config/pipeline.toml: [bridge] connect = []: ")
-        );
-        assert!(
-            bad("[bridge]\nmode = \"client\"\nconnect = [\"tcp/a:1\"]\n")
-                .starts_with("config/pipeline.toml: [bridge] listen = [\"tcp/127.0.0.1:7447\"]: ")
-        );
-        assert!(
-            bad("[bridge]\nlisten = []\n")
-                .starts_with("config/pipeline.toml: [bridge] listen = []: ")
-        );
-        assert_eq!(
-            bad("[bridge]\npoints_stride = 0\n"),
-            "config/pipeline.toml: [bridge] points_stride = 0: must be in [1, 1024]"
-        );
-        assert_eq!(
-            bad("[bridge]\nstats_interval_ms = 5\n"),
-            "config/pipeline.toml: [bridge] stats_interval_ms = 5: must be in [100, 3600000]"
-        );
-    }
-
