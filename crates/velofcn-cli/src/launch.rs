@@ -1,4 +1,5 @@
-//! `velofcn launch [config]`: starts ingest, infer and detect as separate processes, forwards
+//! `velofcn launch [config]`: starts ingest, infer and detect (and the Zenoh bridge when
+//! `[bridge] enabled = true`) as separate processes, forwards
 //! Ctrl-C, and restarts a process that dies (policy in `[launch]`): after a pause that doubles
 //! with each failed start, giving up after `max_failed_starts` of them in a row, each death
 //! logged with the stage's own last error (its stderr is forwarded and its tail kept).
@@ -15,7 +16,8 @@ use velofcn_trace::process::{SIGINT, signal};
 pub use crate::launch_restart::{EXIT_CRASH_LOOP, EXIT_GAVE_UP, GaveUp};
 use crate::launch_restart::{StderrTail, restart_delay};
 
-/// Start the pipeline's three processes and supervise them.
+/// Start the pipeline's three processes (and the Zenoh bridge when `[bridge] enabled = true`) and
+/// supervise them.
 #[derive(Debug, Clone, clap::Args)]
 #[command(
     after_help = "The model (`[model] path`, or --model) must be a trained model: a missing or corrupt file is \
@@ -48,6 +50,16 @@ pub struct Args {
 
 /// The three stages, in start order (consumers first, so that no early frame meets no subscriber).
 pub const STAGES: [&str; 3] = ["detect", "infer", "ingest"];
+
+/// The Zenoh bridge (`velofcn-bridge`), started before the stages when `[bridge] enabled = true`
+/// and supervised like them.
+pub const BRIDGE: &str = "bridge";
+
+/// The processes `config` asks for, in start order.
+pub fn processes(config: &PipelineConfig) -> Vec<&'static str> {
+    let bridge = config.bridge.enabled.then_some(BRIDGE);
+    bridge.into_iter().chain(STAGES).collect()
+}
 
 struct Proc {
     name: &'static str,
@@ -113,8 +125,8 @@ impl Launcher {
                 .to_path_buf(),
         };
         let mut l = Self {
-            procs: STAGES
-                .iter()
+            procs: processes(&config)
+                .into_iter()
                 .map(|n| Proc {
                     name: n,
                     child: None,
