@@ -7,6 +7,7 @@ mod simulate;
 
 use clap::{Parser, Subcommand};
 
+mod calibrate;
 mod decode;
 mod demo;
 mod detect;
@@ -31,6 +32,8 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    // About and long help come from `calibrate::Args`.
+    Calibrate(calibrate::Args),
     /// Decode Velodyne packets (pcap:FILE or udp://ADDR:PORT) into one KITTI .bin per scan.
     Decode(decode::Args),
     /// Run the three-process pipeline on simulated scans, print detections, end with the latency table.
@@ -97,6 +100,7 @@ fn report(e: &anyhow::Error) -> String {
 
 fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
+        Command::Calibrate(a) => calibrate::run(a),
         Command::Decode(a) => decode::run(a),
         Command::Demo(a) => demo::run(a),
         Command::Detect(a) => detect::run(a),

@@ -425,6 +425,20 @@ mod tests {
             bad("[detect.rank]\nmax_bev_iou = 1.5\n"),
             "config/pipeline.toml: [detect.rank] max_bev_iou = 1.5: must be in [0, 1]"
         );
+        assert_eq!(
+            bad("[detect.confidence]\nscore = [1.0, 2.0]\nconfidence = [0.5, 0.4]\n"),
+            "config/pipeline.toml: [detect.confidence] confidence = [0.5, 0.4]: must be \
+             non-decreasing (the calibration is monotone)"
+        );
+        assert_eq!(
+            bad("[detect.confidence]\nscore = [2.0, 1.0]\nconfidence = [0.1, 0.4]\n"),
+            "config/pipeline.toml: [detect.confidence] score = [2.0, 1.0]: must be strictly increasing"
+        );
+        assert_eq!(
+            bad("[detect.confidence]\nscore = [1.0, 2.0]\nconfidence = [0.1]\n"),
+            "config/pipeline.toml: [detect.confidence] confidence = [0.1]: needs one value per score \
+             (2 scores)"
+        );
         assert!(
             bad("[source]\nrate_hz = -5.0\n")
                 .starts_with("config/pipeline.toml: [source] rate_hz = -5.0: ")

@@ -174,6 +174,7 @@ pub(crate) fn validate(c: &PipelineConfig, file: &Path) -> Checked {
     r.within("support_exp", rc.support_exp, 0.0, 8.0)?;
     r.within("purity_exp", rc.purity_exp, 0.0, 8.0)?;
     r.within("max_bev_iou", rc.max_bev_iou, 0.0, 1.0)?;
+    confidence(&t("detect.confidence"), &dc.confidence)?;
 
     let k = t("tracker");
     let kc = &c.tracker;
@@ -287,6 +288,34 @@ fn bridge(b: &Table<'_>, c: &crate::BridgeConfig) -> Checked {
     }
     b.count_within("points_stride", u64::from(c.points_stride), 1, 1024)?;
     b.count_within("stats_interval_ms", c.stats_interval_ms, 100, 3_600_000)
+}
+
+/// `[detect.confidence]`: no knot (uncalibrated) or 2 to 16; one confidence per score; scores finite, > 0 and
+/// strictly increasing; confidences in [0, 1] and non-decreasing (the calibration is monotone).
+fn confidence(q: &Table<'_>, c: &velofcn_detector::ConfidenceConfig) -> Checked {
+    q.within("bev_iou", c.bev_iou(), 1e-3, 1.0)?;
+    let (s, p) = (c.scores(), c.confidences());
+    if s.len() != p.len() {
+        let why = format!("needs one value per score ({} scores)", s.len());
+        return Err(q.fail("confidence", p, why));
+    }
+    if s.len() == 1 {
+        return Err(q.fail("score", s, "needs no knot (uncalibrated) or at least 2"));
+    }
+    if !s.iter().all(|v| v.is_finite() && *v > 0.0) {
+        return Err(q.fail("score", s, "must be finite and > 0"));
+    }
+    if s.windows(2).any(|w| w[1] <= w[0]) {
+        return Err(q.fail("score", s, "must be strictly increasing"));
+    }
+    if !p.iter().all(|v| (0.0..=1.0).contains(v)) {
+        return Err(q.fail("confidence", p, "must be in [0, 1]"));
+    }
+    if p.windows(2).any(|w| w[1] < w[0]) {
+        let why = "must be non-decreasing (the calibration is monotone)";
+        return Err(q.fail("confidence", p, why));
+    }
+    Ok(())
 }
 
 impl Table<'_> {

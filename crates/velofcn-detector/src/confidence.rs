@@ -112,7 +112,39 @@ pub enum TableError {
     NoSamples,
 }
 
+/// The shipped table (`config/pipeline.toml`'s `[detect.confidence]`, for [`crate::DetectConfig::pipeline`]): fitted
+/// by `velofcn calibrate --seed 11 --frames 300` (the tuning frames; 2920 detections of the shipped model, 32% of
+/// them true cars at BEV IoU 0.7), for that `[detect]` and `models/velofcn-sim.safetensors`.
+const PIPELINE_KNOTS: [(f64, f64); 12] = [
+    (0.1580, 0.0061),
+    (1.0832, 0.0224),
+    (2.1008, 0.0633),
+    (3.1981, 0.0837),
+    (4.5234, 0.1163),
+    (6.0811, 0.2306),
+    (7.9760, 0.3204),
+    (10.7349, 0.3816),
+    (15.6946, 0.4551),
+    (24.4746, 0.5694),
+    (43.5211, 0.7245),
+    (85.0571, 0.9304),
+];
+
 impl ConfidenceConfig {
+    /// The shipped table, the pipeline's (see `config/pipeline.toml`).
+    pub fn pipeline() -> Self {
+        let mut c = Self {
+            n_score: PIPELINE_KNOTS.len() as u8,
+            n_confidence: PIPELINE_KNOTS.len() as u8,
+            ..Self::default()
+        };
+        for (k, &(s, p)) in PIPELINE_KNOTS.iter().enumerate() {
+            c.score[k] = s;
+            c.confidence[k] = p;
+        }
+        c
+    }
+
     /// A table from its knots, checked by [`ConfidenceConfig::validate`].
     pub fn new(bev_iou: f64, knots: &[(f64, f64)]) -> Result<Self> {
         if knots.len() > MAX_KNOTS {

@@ -144,7 +144,8 @@ impl Default for DetectConfig {
 impl DetectConfig {
     /// The pipeline's detection stage, as `config/pipeline.toml`'s `[detect]` sets it (a test checks the two
     /// agree): the paper's NMS plus the centre suppression (3 m), the point fit with `min_span` 0.6, the size
-    /// gate and the purity ranking without overlaps. Not in the paper; training's validation runs it.
+    /// gate and the purity ranking without overlaps, and the shipped confidence table
+    /// ([`ConfidenceConfig::pipeline`]). Not in the paper; training's validation runs it.
     pub fn pipeline() -> Self {
         Self {
             centre_reach: 3.0,
@@ -163,6 +164,7 @@ impl DetectConfig {
                 purity_exp: 3.0,
                 max_bev_iou: 0.0,
             },
+            confidence: ConfidenceConfig::pipeline(),
             ..Self::default()
         }
     }

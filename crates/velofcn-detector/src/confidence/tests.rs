@@ -133,3 +133,11 @@ fn toml_round_trips_and_unequal_or_long_tables_fail() {
     assert!(toml::from_str::<ConfidenceConfig>(&long).is_err());
     assert!(toml::from_str::<ConfidenceConfig>("knots = 3\n").is_err());
 }
+
+#[test]
+fn the_shipped_table_is_valid_and_monotone() {
+    let t = ConfidenceConfig::pipeline();
+    assert!(t.validate().is_ok() && t.is_calibrated() && t.bev_iou() == 0.7);
+    let (lo, hi) = (t.confidence(0.04, 0.0), t.confidence(155.0, 0.0));
+    assert!(lo < 0.01 && hi > 0.9, "{lo} {hi}");
+}
