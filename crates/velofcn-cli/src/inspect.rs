@@ -40,6 +40,10 @@ pub struct InspectArgs {
     /// Pixels per map cell across and down (a row spans 2.4 times the angle of a column).
     #[arg(long, value_name = "SX,SY", default_value = "2,5", value_parser = parse_scale)]
     pub scale: (usize, usize),
+    /// Also write each frame's network input, the (d, z) planes as raw little-endian f32 `[1, 2, rows, cols]`,
+    /// to `<DIR>/<id>.f32` (what `fcn-bench forward --input` reads).
+    #[arg(long, value_name = "DIR")]
+    pub fcn_input: Option<PathBuf>,
 }
 
 /// The d channel's colour scale: log-spaced from this range (darkest) ...
@@ -186,6 +190,9 @@ pub fn inspect(args: &InspectArgs, out: &mut impl Write) -> Result<Summary> {
     let projector = Projector::new(ProjectorConfig::default())?;
     let (rows, cols) = (projector.rows(), projector.cols());
     let mut map = vec![0.0f32; projector.map_len()];
+    if let Some(dir) = &args.fcn_input {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
     let write_png = !args.no_png;
     if write_png {
         std::fs::create_dir_all(&args.png)
@@ -244,6 +251,16 @@ pub fn inspect(args: &InspectArgs, out: &mut impl Write) -> Result<Summary> {
             st.kept,
             class_list(&counts)
         )?;
+        if let Some(dir) = &args.fcn_input {
+            let view = PointMapRef::new(rows, cols, &map)?;
+            let bytes: Vec<u8> = view
+                .fcn_input()
+                .iter()
+                .flat_map(|v| v.to_le_bytes())
+                .collect();
+            let path = dir.join(format!("{}.f32", item.id));
+            std::fs::write(&path, bytes).with_context(|| format!("writing {}", path.display()))?;
+        }
         if write_png && sum.pngs.len() < args.png_limit {
             let view = PointMapRef::new(rows, cols, &map)?;
             for (l, d) in log_d.iter_mut().zip(view.plane(Plane::D)) {
@@ -327,6 +344,7 @@ mod tests {
             no_png: png.is_none(),
             png_limit: 20,
             scale: (1, 1),
+            fcn_input: None,
         }
     }
 

@@ -45,6 +45,28 @@ impl Default for ModelConfig {
     }
 }
 
+/// How infer computes the box map (`[infer] box_head`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum BoxHead {
+    /// deconv6b only at the candidate cells (the point map's valid cells whose vehicle probability is above the
+    /// background's and `[detect] objectness_threshold`), deconv5b only where those read
+    /// (`velofcn_fcn::SparseInferenceContext`): the cells detect decodes equal the dense map's; every other cell
+    /// of the box map's 24 box and 2 front/rear planes is NaN.
+    #[default]
+    Sparse,
+    /// The whole box map, every cell (for consumers that read the box map themselves).
+    Dense,
+}
+
+/// `[infer]`
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct InferConfig {
+    /// How the box map is computed. Default `sparse`.
+    pub box_head: BoxHead,
+}
+
 /// `[ipc]`: service prefix and per-topic QoS.
 #[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -224,6 +246,8 @@ pub struct PipelineConfig {
     pub projection: ProjectorConfig,
     /// FCN weights.
     pub model: ModelConfig,
+    /// The network's evaluation.
+    pub infer: InferConfig,
     /// Candidate decoding and NMS.
     pub detect: DetectConfig,
     /// Tracker.

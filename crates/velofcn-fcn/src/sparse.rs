@@ -167,8 +167,9 @@ impl SparseDeconv {
 
     /// Computes the layer at the pushed cells into `out` (`[cout, ho*wo]`), with `bias` and an optional ReLU;
     /// the input is the channel concatenation of `sources` (each `[channels, hi*wi]`, channels summing to
-    /// `cin`).
-    pub fn run(&mut self, sources: &[&[f32]], bias: &[f32], relu: bool, out: &mut [f32], par: Par) {
+    /// `cin`). The GEMMs are sequential: they are small (at most [`CHUNK`] columns), and faer's parallel
+    /// product allocates for such shapes.
+    pub fn run(&mut self, sources: &[&[f32]], bias: &[f32], relu: bool, out: &mut [f32]) {
         let (cin, cout, plane) = (self.cin, self.cout, self.hi * self.wi);
         debug_assert_eq!(sources.iter().map(|s| s.len()).sum::<usize>(), cin * plane);
         debug_assert_eq!(out.len(), cout * self.hw_out);
@@ -208,7 +209,7 @@ impl SparseDeconv {
                     false,
                     rm(w, cout, k),
                     rm(&self.x, k, nc),
-                    par,
+                    Par::Seq,
                 );
                 for co in 0..cout {
                     let o = &mut out[co * self.hw_out..(co + 1) * self.hw_out];
@@ -280,7 +281,7 @@ mod tests {
             assert_eq!(sp.len(), chosen.len());
             let mut out = vec![f32::NAN; dense.len()];
             let (a, bsrc) = x.split_at(2 * plane);
-            sp.run(&[a, bsrc], &b, false, &mut out, Par::Seq);
+            sp.run(&[a, bsrc], &b, false, &mut out);
             for co in 0..sh.cout() {
                 for c in 0..n_out {
                     let (got, want) = (out[co * n_out + c], dense[co * n_out + c]);

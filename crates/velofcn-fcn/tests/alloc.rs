@@ -4,7 +4,7 @@
 mod common;
 
 use std::sync::atomic::Ordering;
-use velofcn_fcn::{Fcn, FcnConfig, InferenceContext, Par};
+use velofcn_fcn::{Fcn, FcnConfig, InferenceContext, Par, SparseInferenceContext};
 
 #[path = "../../../tests/support/counting_alloc.rs"]
 mod counting_alloc;
@@ -44,6 +44,30 @@ fn allocations_of_second_forward(
         .unwrap_or(usize::MAX)
 }
 
+/// The sparse context's second forward, with threshold 0 (every valid cell whose vehicle probability beats the
+/// background's is a candidate: the most cells it ever computes for this input).
+fn allocations_of_second_sparse_forward(h: usize, w: usize, par: Par) -> usize {
+    let fcn = Fcn::init(FcnConfig::default(), 1).unwrap();
+    let mut ctx = SparseInferenceContext::new(fcn.config(), h, w).unwrap();
+    let input = common::noise(2 * h * w, 3, -1.0, 1.0);
+    let valid = vec![1.0; h * w];
+    let (n_obj, n_box) = ctx.output_lens();
+    let (mut obj, mut boxes) = (vec![0.0; n_obj], vec![0.0; n_box]);
+    let mut run = || {
+        ctx.forward_into(&fcn, &input, &valid, 0.0, &mut obj, &mut boxes, par)
+            .unwrap()
+    };
+    assert!(run().candidates > 0);
+    (0..3)
+        .map(|_| {
+            let before = ALLOCS.load(Ordering::SeqCst);
+            run();
+            ALLOCS.load(Ordering::SeqCst) - before
+        })
+        .min()
+        .unwrap_or(usize::MAX)
+}
+
 #[test]
 fn second_forward_allocates_nothing() {
     // One test function so no other test thread allocates while we count.
@@ -57,6 +81,11 @@ fn second_forward_allocates_nothing() {
     );
     assert_eq!(
         allocations_of_second_forward(FcnConfig::default(), 1, 64, 512, Par::rayon(2)),
+        0
+    );
+    assert_eq!(allocations_of_second_sparse_forward(64, 512, Par::Seq), 0);
+    assert_eq!(
+        allocations_of_second_sparse_forward(64, 512, Par::rayon(2)),
         0
     );
 }

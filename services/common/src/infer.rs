@@ -2,9 +2,9 @@
 //! and box maps are written once, straight into the loaned `velofcn/box_map` sample.
 
 use anyhow::Result;
-use velofcn_config::PipelineConfig;
-use velofcn_fcn::{Fcn, FcnConfig, InferenceContext, Par};
-use velofcn_geom::PointMapRef;
+use velofcn_config::{BoxHead, PipelineConfig};
+use velofcn_fcn::{Fcn, FcnConfig, InferenceContext, Par, SparseInferenceContext};
+use velofcn_geom::{Plane, PointMapRef};
 use velofcn_ipc::Bus;
 use velofcn_msgs::{Stage, point_map};
 
@@ -15,9 +15,18 @@ use crate::stage::{Task, Verdict, serve};
 /// planes, the 24 box planes of eq. 3, then the 2 front/rear planes).
 pub struct Infer {
     fcn: Fcn,
-    ctx: InferenceContext,
+    head: Head,
     par: Par,
     dims: (usize, usize),
+}
+
+/// The dense context, or the sparse one with detect's candidate threshold.
+enum Head {
+    Dense(Box<InferenceContext>),
+    Sparse {
+        ctx: Box<SparseInferenceContext>,
+        threshold: f32,
+    },
 }
 
 impl std::fmt::Debug for Infer {
@@ -48,12 +57,23 @@ impl Task for Infer {
     fn new(config: &PipelineConfig, threads: usize) -> Result<Self> {
         let (rows, cols) = (config.projection.rows, config.projection.cols);
         let fcn = load_model(config)?;
-        let ctx = InferenceContext::new(fcn.config(), 1, rows, cols)?;
+        let head = match config.infer.box_head {
+            BoxHead::Dense => Head::Dense(Box::new(InferenceContext::new(
+                fcn.config(),
+                1,
+                rows,
+                cols,
+            )?)),
+            BoxHead::Sparse => Head::Sparse {
+                ctx: Box::new(SparseInferenceContext::new(fcn.config(), rows, cols)?),
+                threshold: config.detect.objectness_threshold,
+            },
+        };
         let par = velofcn_fcn::par_for(threads);
-        tracing::info!(rows, cols, threads, "network ready");
+        tracing::info!(rows, cols, threads, box_head = ?config.infer.box_head, "network ready");
         Ok(Self {
             fcn,
-            ctx,
+            head,
             par,
             dims: (rows, cols),
         })
@@ -61,8 +81,9 @@ impl Task for Infer {
 
     /// Runs the network on `points`' (d, z) planes into `out` (`28 x rows x cols`,
     /// `velofcn_msgs::BOX_MAP_PLANES`). A model without the front/rear head gets 0.5 in both of
-    /// those planes (heading unknown up to a half-turn). A map of other dimensions than the
-    /// context's is rejected.
+    /// those planes (heading unknown up to a half-turn). With `[infer] box_head = "sparse"` the
+    /// box planes hold values only at detect's candidate cells and NaN elsewhere. A map of other
+    /// dimensions than the context's is rejected.
     fn process(&mut self, points: PointMapRef<'_>, out: &mut [f32]) -> Result<Verdict> {
         if (points.rows(), points.cols()) != self.dims {
             return Ok(Verdict::Reject(
@@ -72,8 +93,22 @@ impl Task for Infer {
         let n = self.dims.0 * self.dims.1;
         let (objectness, rest) = out.split_at_mut(2 * n);
         let (boxes, unknown) = rest.split_at_mut(self.fcn.config().deconv6b.out_channels * n);
-        self.ctx
-            .forward_into(&self.fcn, points.fcn_input(), objectness, boxes, self.par)?;
+        match &mut self.head {
+            Head::Dense(ctx) => {
+                ctx.forward_into(&self.fcn, points.fcn_input(), objectness, boxes, self.par)?
+            }
+            Head::Sparse { ctx, threshold } => {
+                ctx.forward_into(
+                    &self.fcn,
+                    points.fcn_input(),
+                    points.plane(Plane::Mask),
+                    *threshold,
+                    objectness,
+                    boxes,
+                    self.par,
+                )?;
+            }
+        }
         unknown.fill(0.5);
         Ok(Verdict::Publish)
     }
@@ -113,6 +148,7 @@ mod tests {
     fn the_box_map_is_the_networks_output_in_place() {
         let mut c = PipelineConfig::default();
         c.model.path = "no/such/model.safetensors".into(); // the seeded weights
+        c.infer.box_head = BoxHead::Dense;
         let mut infer = Infer::new(&c, 1).unwrap();
         let scan = velofcn_sim::Simulator::new(velofcn_sim::SimConfig::default(), 2)
             .unwrap()
@@ -135,6 +171,68 @@ mod tests {
         assert!(fcn.config().has_heading() && want.boxes.len() == 26 * n);
     }
 
+    /// The shipped model on a simulated scan: the sparse box map (the shipped config's) equals the dense one
+    /// at every cell detect decodes, is NaN at the others, and detect finds the same boxes in both.
+    #[test]
+    fn the_sparse_box_map_gives_detect_what_the_dense_one_does() {
+        let mut c = PipelineConfig::default();
+        c.model.path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../models/velofcn-sim.safetensors"
+        )
+        .into();
+        assert_eq!(c.infer.box_head, BoxHead::Sparse);
+        let mut sparse = Infer::new(&c, 1).unwrap();
+        c.infer.box_head = BoxHead::Dense;
+        let mut dense = Infer::new(&c, 1).unwrap();
+        let scan = velofcn_sim::Simulator::new(velofcn_sim::SimConfig::default(), 3)
+            .unwrap()
+            .frame(0)
+            .points;
+        let (map, _) = Projector::new(c.projection).unwrap().project(&scan);
+        let (rows, cols) = (map.rows, map.cols);
+        let n = rows * cols;
+        let mut a = vec![0.0; box_map_len(rows, cols)];
+        let mut b = vec![0.0; box_map_len(rows, cols)];
+        sparse.process(map.view(), &mut a).unwrap();
+        dense.process(map.view(), &mut b).unwrap();
+        assert_eq!(a[..2 * n], b[..2 * n]);
+        let mask = map.view().plane(Plane::Mask);
+        let thr = c.detect.objectness_threshold;
+        let cand = |k: usize| mask[k] != 0.0 && b[n + k] > b[k] && b[n + k] > thr;
+        let count = (0..n).filter(|&k| cand(k)).count();
+        assert!(count > 100, "{count} candidates: the scan should hold cars");
+        for plane in 2..2 + 26 {
+            for k in 0..n {
+                let (x, y) = (a[plane * n + k], b[plane * n + k]);
+                if cand(k) {
+                    assert!(
+                        (x - y).abs() <= 1e-4 * (1.0 + y.abs()),
+                        "plane {plane} cell {k}: {x} vs {y}"
+                    );
+                } else {
+                    assert!(x.is_nan(), "plane {plane} cell {k}");
+                }
+            }
+        }
+        let mut det = velofcn_detector::Detector::new(c.detect.clone()).unwrap();
+        let boxes = |out: &[f32], det: &mut velofcn_detector::Detector| {
+            det.detect(map.view(), &out[..2 * n], &out[2 * n..28 * n])
+                .unwrap()
+                .to_vec()
+        };
+        let (da, db) = (boxes(&a, &mut det), boxes(&b, &mut det));
+        assert!(!db.is_empty());
+        assert_eq!(da.len(), db.len());
+        for (x, y) in da.iter().zip(&db) {
+            assert!(
+                (x.bbox.center - y.bbox.center).norm() < 1e-3
+                    && (x.score - y.score).abs() < 1e-3 * y.score.abs().max(1.0),
+                "{x:?} vs {y:?}"
+            );
+        }
+    }
+
     #[test]
     fn a_model_without_the_front_rear_head_leaves_the_heading_unknown() {
         let c = PipelineConfig::default();
@@ -143,7 +241,9 @@ mod tests {
         let fcn = Fcn::init(config, 3).unwrap();
         let (rows, cols) = (c.projection.rows, c.projection.cols);
         let mut infer = Infer {
-            ctx: InferenceContext::new(fcn.config(), 1, rows, cols).unwrap(),
+            head: Head::Dense(Box::new(
+                InferenceContext::new(fcn.config(), 1, rows, cols).unwrap(),
+            )),
             fcn,
             par: Par::Seq,
             dims: (rows, cols),

@@ -14,7 +14,9 @@ use clap::{Args, Parser, Subcommand};
 use std::error::Error;
 use std::path::PathBuf;
 use std::time::Instant;
-use velofcn_fcn::{Adam, Fcn, FcnConfig, Gradients, InferenceContext, Par, TrainContext};
+use velofcn_fcn::{
+    Adam, Fcn, FcnConfig, Gradients, InferenceContext, Par, SparseInferenceContext, TrainContext,
+};
 
 mod peak;
 
@@ -92,6 +94,14 @@ struct ForwardArgs {
     /// Also prints each layer's median time and GFLOP/s.
     #[arg(long)]
     layers: bool,
+    /// The sparse box head (`SparseInferenceContext`, what infer runs with `[infer] box_head = "sparse"`):
+    /// deconv6b at the candidate cells only, deconv5b where those read. The valid cells are those with d != 0.
+    /// GFLOP/s then count the dense network's operations (an equivalent rate).
+    #[arg(long)]
+    sparse: bool,
+    /// The objectness threshold of the candidates, with --sparse (`[detect] objectness_threshold`).
+    #[arg(long, value_name = "P", default_value_t = 0.5)]
+    threshold: f32,
 }
 
 impl ForwardArgs {
@@ -103,6 +113,8 @@ impl ForwardArgs {
             threads,
             iters: 50,
             layers: false,
+            sparse: false,
+            threshold: 0.5,
         }
     }
 }
@@ -164,16 +176,22 @@ fn forward(a: &ForwardArgs) -> Res<()> {
     };
     let (threads, iters) = (a.threads, a.iters);
     let peak = measured_peak(threads);
-    let mut ctx = InferenceContext::new(fcn.config(), 1, H, W)?;
     let p = par(threads);
-    ctx.forward(&fcn, &input, p)?;
+    let mut run = Runner::new(&fcn, &input, a)?;
+    run.forward(&fcn, &input, p)?;
     let mut times = Vec::with_capacity(iters);
     let mut layer_times = Vec::with_capacity(iters);
     for _ in 0..iters {
         let t = Instant::now();
-        ctx.forward(&fcn, &input, p)?;
+        run.forward(&fcn, &input, p)?;
         times.push(t.elapsed().as_secs_f64());
-        layer_times.push(ctx.layer_times());
+        layer_times.push(run.layer_times());
+    }
+    if let Runner::Sparse { stats, .. } = &run {
+        println!(
+            "sparse box head: threshold={} candidates={} deconv5b_cells={}",
+            a.threshold, stats.candidates, stats.deconv5b_cells
+        );
     }
     let med = median(times);
     if a.layers {
@@ -211,16 +229,83 @@ fn forward(a: &ForwardArgs) -> Res<()> {
         gflops / peak
     );
     if let Some(path) = &a.output {
-        let out = ctx.forward(&fcn, &input, p)?;
-        let bytes: Vec<u8> = out
-            .objectness
+        let (obj, boxes) = run.forward(&fcn, &input, p)?;
+        let bytes: Vec<u8> = obj
             .iter()
-            .chain(out.boxes)
+            .chain(boxes)
             .flat_map(|v| v.to_le_bytes())
             .collect();
         std::fs::write(path, bytes)?;
     }
     Ok(())
+}
+
+/// The dense context, or the sparse one with its valid mask and output buffers.
+enum Runner {
+    Dense(Box<InferenceContext>),
+    Sparse {
+        ctx: Box<SparseInferenceContext>,
+        valid: Vec<f32>,
+        threshold: f32,
+        obj: Vec<f32>,
+        boxes: Vec<f32>,
+        stats: velofcn_fcn::SparseStats,
+    },
+}
+
+impl Runner {
+    fn new(fcn: &Fcn, input: &[f32], a: &ForwardArgs) -> Res<Self> {
+        if !a.sparse {
+            return Ok(Self::Dense(Box::new(InferenceContext::new(
+                fcn.config(),
+                1,
+                H,
+                W,
+            )?)));
+        }
+        let ctx = SparseInferenceContext::new(fcn.config(), H, W)?;
+        let (lo, lb) = ctx.output_lens();
+        let valid = input[..H * W]
+            .iter()
+            .map(|&d| (d != 0.0) as u8 as f32)
+            .collect();
+        Ok(Self::Sparse {
+            ctx: Box::new(ctx),
+            valid,
+            threshold: a.threshold,
+            obj: vec![0.0; lo],
+            boxes: vec![0.0; lb],
+            stats: Default::default(),
+        })
+    }
+
+    /// One forward; the objectness and box maps.
+    fn forward(&mut self, fcn: &Fcn, input: &[f32], p: Par) -> Res<(&[f32], &[f32])> {
+        match self {
+            Self::Dense(ctx) => {
+                let out = ctx.forward(fcn, input, p)?;
+                Ok((out.objectness, out.boxes))
+            }
+            Self::Sparse {
+                ctx,
+                valid,
+                threshold,
+                obj,
+                boxes,
+                stats,
+            } => {
+                *stats = ctx.forward_into(fcn, input, valid, *threshold, obj, boxes, p)?;
+                Ok((obj, boxes))
+            }
+        }
+    }
+
+    fn layer_times(&self) -> [f64; 8] {
+        match self {
+            Self::Dense(ctx) => ctx.layer_times(),
+            Self::Sparse { ctx, .. } => ctx.layer_times(),
+        }
+    }
 }
 
 fn train(batch: usize, threads: usize, iters: usize) -> Res<()> {
