@@ -7,6 +7,7 @@ Called by scripts/bench-fcn-vs-onnxruntime; prints `ratio_1t=R1 ratio_2t=R2` (ou
 import argparse
 import re
 import statistics
+import os
 import subprocess
 import time
 
@@ -37,20 +38,35 @@ def time_ort(sess, x, iters):
     return statistics.median(times) * 1e3
 
 
-def time_ours(args, threads, iters):
-    out = subprocess.run(
-        [args.bin, "forward", "--weights", args.weights, "--threads", str(threads), "--iters", str(iters)],
-        check=True,
-        capture_output=True,
-        text=True,
-    ).stdout
+def time_ours(args, threads, iters, sparse=False):
+    cmd = [args.bin, "forward", "--weights", args.weights, "--input", f"{args.work}/input.f32",
+           "--threads", str(threads), "--iters", str(iters)]
+    out = subprocess.run(cmd + (["--sparse"] if sparse else []), check=True, capture_output=True,
+                         text=True).stdout
+    if sparse:
+        print("  " + re.search(r"sparse box head: .*", out).group(0))
     return float(re.search(r"median_ms=([0-9.]+)", out).group(1))
+
+
+def cpu_facts():
+    model, flags = "unknown", set()
+    with open("/proc/cpuinfo") as f:
+        for line in f:
+            key, _, value = line.partition(":")
+            if key.strip() == "model name" and model == "unknown":
+                model = value.strip()
+            elif key.strip() == "flags":
+                flags = set(value.split())
+    avx512 = sorted(f for f in flags if f.startswith("avx512"))
+    isa = "AVX-512 (" + " ".join(avx512) + ")" if avx512 else ("AVX2+FMA, no AVX-512" if "avx2" in flags else "no AVX2")
+    return model, isa
 
 
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--bin", required=True)
     ap.add_argument("--weights", required=True)
+    ap.add_argument("--map", help="input point map, raw f32 [1, 2, 64, 512] (default: uniform noise)")
     ap.add_argument("--onnx", required=True, help="the exporter's model of --weights")
     ap.add_argument("--work", required=True)
     ap.add_argument("--iters", type=int, default=50)
@@ -67,11 +83,16 @@ def main():
     except ImportError:
         onnx_version = "not installed, checker skipped"
 
-    rng = np.random.default_rng(7)
-    d = rng.uniform(0.0, 80.0, size=(1, 1, H, W)).astype(np.float32)
-    z = rng.uniform(-3.0, 3.0, size=(1, 1, H, W)).astype(np.float32)
-    x = np.concatenate([d, z], axis=1)
-    x[:, :, rng.random((H, W)) < 0.2] = 0.0  # empty cells, as in a real point map
+    if args.map:
+        x = np.fromfile(args.map, dtype="<f4").reshape(1, 2, H, W)
+    else:
+        rng = np.random.default_rng(7)
+        d = rng.uniform(0.0, 80.0, size=(1, 1, H, W)).astype(np.float32)
+        z = rng.uniform(-3.0, 3.0, size=(1, 1, H, W)).astype(np.float32)
+        x = np.concatenate([d, z], axis=1)
+        x[:, :, rng.random((H, W)) < 0.2] = 0.0  # empty cells, as in a real point map
+    model, isa = cpu_facts()
+    print(f"cpu=\"{model}\" isa={isa} cores={os.cpu_count()}")
     x.astype("<f4").tofile(f"{args.work}/input.f32")
 
     subprocess.run(
@@ -96,19 +117,22 @@ def main():
     if not worst <= 1e-4:
         raise SystemExit(f"outputs differ: relative error {worst:.2e} > 1e-4")
 
-    macs = None
-    ratios = {}
+    ratios, sparse_ratios = {}, {}
     for threads in (1, 2):
         sess = session(model_bytes, threads)
-        ours_ms, ort_ms = [], []
+        ours_ms, sparse_ms, ort_ms = [], [], []
         for _ in range(args.rounds):
             ours_ms.append(time_ours(args, threads, args.iters))
+            sparse_ms.append(time_ours(args, threads, args.iters, sparse=True))
             ort_ms.append(time_ort(sess, x, args.iters))
-        o, r = min(ours_ms), min(ort_ms)
-        print(f"threads={threads} velofcn_ms={o:.3f} onnxruntime_ms={r:.3f} (best of {args.rounds} medians "
-              f"of {args.iters}; all: ours {ours_ms}, ort {[round(v, 3) for v in ort_ms]})")
+        o, sp, r = min(ours_ms), min(sparse_ms), min(ort_ms)
+        print(f"threads={threads} velofcn_ms={o:.3f} velofcn_sparse_ms={sp:.3f} onnxruntime_ms={r:.3f} (best of "
+              f"{args.rounds} medians of {args.iters}; all: ours {ours_ms}, sparse {sparse_ms}, "
+              f"ort {[round(v, 3) for v in ort_ms]})")
         ratios[threads] = o / r
+        sparse_ratios[threads] = sp / r
     print(f"onnxruntime {ort.__version__}, onnx {onnx_version}")
+    print(f"sparse_ratio_1t={sparse_ratios[1]:.3f} sparse_ratio_2t={sparse_ratios[2]:.3f}")
     print(f"ratio_1t={ratios[1]:.3f} ratio_2t={ratios[2]:.3f}")
 
 
