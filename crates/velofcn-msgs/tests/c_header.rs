@@ -202,3 +202,56 @@ fn header_type_names_match_rust() {
         );
     }
 }
+
+/// The header is usable from C++ as it stands (a C++ consumer includes it unchanged): every sizeof,
+/// alignof and offsetof of the Rust side, as `static_assert`s compiled by `c++ -std=c++17` (when a C++
+/// compiler is on the PATH).
+#[test]
+fn header_compiles_as_cpp() {
+    let cxx = std::env::var("CXX").unwrap_or_else(|_| "c++".into());
+    let found = Command::new(&cxx)
+        .arg("--version")
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !found {
+        eprintln!("no C++ compiler on PATH: C++ header check skipped");
+        return;
+    }
+    let mut src = String::from("#include <cstddef>\n#include \"velofcn_msgs.h\"\n");
+    for (key, value) in rust_layout() {
+        let (op, what) = key.split_once(' ').unwrap();
+        let expr = match op {
+            "sizeof" => format!("sizeof(velofcn_{what})"),
+            "alignof" => format!("alignof(velofcn_{what})"),
+            _ => {
+                let (t, f) = what.split_once('.').unwrap();
+                format!("offsetof(velofcn_{t}, {f})")
+            }
+        };
+        src.push_str(&format!("static_assert({expr} == {value}, \"{key}\");\n"));
+    }
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("cpp_header_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("layout.cpp");
+    std::fs::write(&file, src).unwrap();
+    let include = concat!(env!("CARGO_MANIFEST_DIR"), "/include");
+    let out = Command::new(&cxx)
+        .args([
+            "-std=c++17",
+            "-Wall",
+            "-Werror",
+            "-fsyntax-only",
+            "-I",
+            include,
+        ])
+        .arg(&file)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "c++ failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
