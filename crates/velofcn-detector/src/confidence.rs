@@ -200,7 +200,7 @@ impl ConfidenceConfig {
         }
         let v = f64::from(score);
         // NaN and scores at or below the first knot take the first confidence.
-        if !(v > s[0]) {
+        if v.is_nan() || v <= s[0] {
             return c[0] as f32;
         }
         let k = s.partition_point(|&x| x < v);
