@@ -3,9 +3,11 @@
 //! Output cell `(oy, ox)` with `oy = qy*sh + ry`, `ox = qx*sw + rx` belongs to phase `(ry, rx)`. Its value is
 //! `bias + sum_taps W[ci, co, ky, kx] * x[ci, qy + dy, qx + dx]` over the taps of that phase: `ky = (ry + ph) mod
 //! sh (+ sh, ...)` with `dy = (ry + ph - ky) / sh` (exact), the same for `kx`, as in [`crate::subpixel`]; inputs
-//! outside the map read 0. Per phase the weights are packed as one `[cout, taps*cin]` matrix, the cells' inputs
-//! are gathered into `[taps*cin, cells]` in chunks of [`CHUNK`] cells, and one GEMM gives their outputs, which are
-//! scattered into the layer's dense `[cout, ho, wo]` buffer. Cells not in the list are not written.
+//! outside the map read 0. The input cells the listed cells read are gathered once into a compact cell-major
+//! matrix (`[cells read + 1, cin]`, row 0 all zeros for reads outside the map). Per phase the weights are packed as
+//! one `[taps*cin, cout]` matrix; per chunk of [`CHUNK`] output cells, each cell's row of `[CHUNK, taps*cin]` is
+//! its taps' compact rows copied end to end, and one GEMM gives the chunk's outputs, which are scattered into the
+//! layer's dense `[cout, ho, wo]` buffer. Cells not in the list are not written.
 //!
 //! The cost is `cells * cout * taps * cin` multiply-adds, against `ho * wo * cout * taps * cin` for the dense
 //! layer. Every buffer is allocated in [`SparseDeconv::new`]; [`SparseDeconv::run`] allocates nothing.
@@ -30,9 +32,12 @@ struct Tap {
 #[derive(Clone, Debug)]
 struct Phase {
     taps: Vec<Tap>,
-    /// Offset of the phase's `[cout, taps*cin]` block in the packed weights.
+    /// Offset of the phase's `[taps*cin, cout]` block in the packed weights.
     w_off: usize,
 }
+
+/// No compact row assigned yet.
+const UNSET: u32 = u32::MAX;
 
 /// Taps of one output phase along one dimension: `(k, d)` with input index `q + d`.
 fn taps_1d(r: usize, k: usize, s: usize, p: usize) -> Vec<(usize, isize)> {
@@ -60,10 +65,14 @@ pub(crate) struct SparseDeconv {
     wp: Vec<f32>,
     /// Per phase, the output cells (`oy * wo + ox`) of the current run.
     cells: Vec<Vec<u32>>,
-    /// Gather buffer `[taps*cin, CHUNK]`, GEMM output `[cout, CHUNK]`, input offsets `[taps, CHUNK]`.
+    /// Per input cell, its row in `compact` (or [`UNSET`]); `read` lists the cells that have one.
+    slot: Vec<u32>,
+    read: Vec<u32>,
+    /// `[1 + cells read, cin]`: row 0 zeros, then each read input cell's channels.
+    compact: Vec<f32>,
+    /// A chunk's inputs `[CHUNK, taps*cin]` and outputs `[CHUNK, cout]`.
     x: Vec<f32>,
     y: Vec<f32>,
-    base: Vec<Option<usize>>,
 }
 
 impl SparseDeconv {
@@ -105,9 +114,11 @@ impl SparseDeconv {
             cells: (0..sh * sw)
                 .map(|_| Vec::with_capacity(per_phase))
                 .collect(),
+            slot: vec![UNSET; s.hi * s.wi],
+            read: Vec::with_capacity(s.hi * s.wi),
+            compact: vec![0.0; (1 + s.hi * s.wi) * s.cin],
             x: vec![0.0; max_taps * s.cin * CHUNK],
             y: vec![0.0; s.cout() * CHUNK],
-            base: vec![None; max_taps * CHUNK],
         }
     }
 
@@ -116,12 +127,11 @@ impl SparseDeconv {
         let (cin, cout, kh, kw) = (self.cin, self.cout, self.kh, self.kw);
         debug_assert_eq!(w.len(), cin * cout * kh * kw);
         for p in &self.phases {
-            let k = p.taps.len() * cin;
-            for co in 0..cout {
-                let row = &mut self.wp[p.w_off + co * k..p.w_off + (co + 1) * k];
-                for (t, tap) in p.taps.iter().enumerate() {
-                    for ci in 0..cin {
-                        row[t * cin + ci] = w[((ci * cout + co) * kh + tap.ky) * kw + tap.kx];
+            for (t, tap) in p.taps.iter().enumerate() {
+                for ci in 0..cin {
+                    let row = p.w_off + (t * cin + ci) * cout;
+                    for co in 0..cout {
+                        self.wp[row + co] = w[((ci * cout + co) * kh + tap.ky) * kw + tap.kx];
                     }
                 }
             }
@@ -167,12 +177,16 @@ impl SparseDeconv {
 
     /// Computes the layer at the pushed cells into `out` (`[cout, ho*wo]`), with `bias` and an optional ReLU;
     /// the input is the channel concatenation of `sources` (each `[channels, hi*wi]`, channels summing to
-    /// `cin`). The GEMMs are sequential: they are small (at most [`CHUNK`] columns), and faer's parallel
-    /// product allocates for such shapes.
+    /// `cin`). The GEMMs are sequential: they are small (at most [`CHUNK`] rows), and faer's parallel product
+    /// allocates for such shapes.
     pub fn run(&mut self, sources: &[&[f32]], bias: &[f32], relu: bool, out: &mut [f32]) {
-        let (cin, cout, plane) = (self.cin, self.cout, self.hi * self.wi);
-        debug_assert_eq!(sources.iter().map(|s| s.len()).sum::<usize>(), cin * plane);
+        let (cin, cout) = (self.cin, self.cout);
+        debug_assert_eq!(
+            sources.iter().map(|s| s.len()).sum::<usize>(),
+            cin * self.hi * self.wi
+        );
         debug_assert_eq!(out.len(), cout * self.hw_out);
+        self.gather_compact(sources);
         for pi in 0..self.phases.len() {
             let ntaps = self.phases[pi].taps.len();
             let k = ntaps * cin;
@@ -180,46 +194,69 @@ impl SparseDeconv {
             let mut start = 0;
             while start < n_cells {
                 let nc = CHUNK.min(n_cells - start);
-                // Input offsets of every (tap, cell).
-                for t in 0..ntaps {
-                    let tap = self.phases[pi].taps[t];
-                    for j in 0..nc {
-                        let c = self.cells[pi][start + j] as usize;
-                        let (qy, qx) = (c / self.wo / self.sh, c % self.wo / self.sw);
-                        self.base[t * CHUNK + j] = self.input_at(qy, qx, &tap);
+                for j in 0..nc {
+                    let c = self.cells[pi][start + j] as usize;
+                    let (qy, qx) = (c / self.wo / self.sh, c % self.wo / self.sw);
+                    for t in 0..ntaps {
+                        let tap = self.phases[pi].taps[t];
+                        let row = self
+                            .input_at(qy, qx, &tap)
+                            .map_or(0, |i| self.slot[i] as usize);
+                        let dst = (j * ntaps + t) * cin;
+                        self.x[dst..dst + cin]
+                            .copy_from_slice(&self.compact[row * cin..(row + 1) * cin]);
                     }
                 }
-                // Gather: row t*cin + ci, one column per cell.
-                for t in 0..ntaps {
-                    let base = &self.base[t * CHUNK..t * CHUNK + nc];
-                    let mut ci = 0;
-                    for src in sources {
-                        for ch in src.chunks_exact(plane) {
-                            let row = &mut self.x[(t * cin + ci) * nc..(t * cin + ci + 1) * nc];
-                            for (x, b) in row.iter_mut().zip(base) {
-                                *x = b.map_or(0.0, |i| ch[i]);
-                            }
-                            ci += 1;
-                        }
-                    }
-                }
-                let w = &self.wp[self.phases[pi].w_off..self.phases[pi].w_off + cout * k];
+                let w = &self.wp[self.phases[pi].w_off..self.phases[pi].w_off + k * cout];
                 gemm(
-                    rm_mut(&mut self.y, cout, nc),
+                    rm_mut(&mut self.y, nc, cout),
                     false,
-                    rm(w, cout, k),
-                    rm(&self.x, k, nc),
+                    rm(&self.x, nc, k),
+                    rm(w, k, cout),
                     Par::Seq,
                 );
-                for co in 0..cout {
-                    let o = &mut out[co * self.hw_out..(co + 1) * self.hw_out];
-                    let y = &self.y[co * nc..(co + 1) * nc];
-                    for (j, &v) in y.iter().enumerate() {
-                        o[self.cells[pi][start + j] as usize] = act(v + bias[co], relu);
+                for (j, y) in self.y[..nc * cout].chunks_exact(cout).enumerate() {
+                    let cell = self.cells[pi][start + j] as usize;
+                    for (co, (&v, &b)) in y.iter().zip(bias).enumerate() {
+                        out[co * self.hw_out + cell] = act(v + b, relu);
                     }
                 }
                 start += nc;
             }
+        }
+        for &i in &self.read {
+            self.slot[i as usize] = UNSET;
+        }
+        self.read.clear();
+    }
+
+    /// Gives every input cell the pushed cells read a row of `compact` (row 0 stays the zeros of reads outside
+    /// the map) and copies its channels there.
+    fn gather_compact(&mut self, sources: &[&[f32]]) {
+        let plane = self.hi * self.wi;
+        for pi in 0..self.phases.len() {
+            for &c in &self.cells[pi] {
+                let c = c as usize;
+                let (qy, qx) = (c / self.wo / self.sh, c % self.wo / self.sw);
+                for tap in &self.phases[pi].taps {
+                    if let Some(i) = self.input_at(qy, qx, tap)
+                        && self.slot[i] == UNSET
+                    {
+                        self.read.push(i as u32);
+                        self.slot[i] = self.read.len() as u32;
+                    }
+                }
+            }
+        }
+        let cin = self.cin;
+        let mut c0 = 0;
+        for src in sources {
+            for (ci, ch) in src.chunks_exact(plane).enumerate() {
+                for (r, &i) in self.read.iter().enumerate() {
+                    self.compact[(r + 1) * cin + c0 + ci] = ch[i as usize];
+                }
+            }
+            c0 += src.len() / plane;
         }
     }
 }

@@ -96,7 +96,7 @@ struct ForwardArgs {
     layers: bool,
     /// The sparse box head (`SparseInferenceContext`, what infer runs with `[infer] box_head = "sparse"`):
     /// deconv6b at the candidate cells only, deconv5b where those read. The valid cells are those with d != 0.
-    /// GFLOP/s then count the dense network's operations (an equivalent rate).
+    /// GFLOP/s then count the operations done: those two layers' per-cell work times the cells computed.
     #[arg(long)]
     sparse: bool,
     /// The objectness threshold of the candidates, with --sparse (`[detect] objectness_threshold`).
@@ -203,7 +203,7 @@ fn forward(a: &ForwardArgs) -> Res<()> {
         for id in velofcn_fcn::LAYERS {
             let i = id.index();
             let t = t_of(i);
-            let mut macs = shapes[i].macs(id.is_deconv()) as f64;
+            let mut macs = run.macs(&shapes, i);
             let mut name = id.name().to_string();
             if paired && i == d5b {
                 println!("  {name:11} (in deconv5a+5b)");
@@ -220,7 +220,8 @@ fn forward(a: &ForwardArgs) -> Res<()> {
             );
         }
     }
-    let flop = 2.0 * fcn.config().macs(H, W)? as f64;
+    let shapes = fcn.config().shapes(H, W)?;
+    let flop = 2.0 * (0..shapes.len()).map(|i| run.macs(&shapes, i)).sum::<f64>();
     let gflops = flop / med / 1e9;
     println!(
         "forward 1x2x{H}x{W} threads={threads} median_ms={:.3} gflops={gflops:.1} peak_gflops={peak:.1} \
@@ -298,6 +299,23 @@ impl Runner {
                 Ok((obj, boxes))
             }
         }
+    }
+
+    /// Multiply-adds layer `i` did in the last forward: the dense count, or for the sparse deconv5b and
+    /// deconv6b their per-cell count times the cells computed.
+    fn macs(&self, shapes: &[velofcn_fcn::LayerShape], i: usize) -> f64 {
+        let s = &shapes[i];
+        let dense = s.macs(velofcn_fcn::LAYERS[i].is_deconv()) as f64;
+        let cells = match self {
+            Self::Sparse { stats, .. } if i == velofcn_fcn::LayerId::Deconv5b.index() => {
+                stats.deconv5b_cells
+            }
+            Self::Sparse { stats, .. } if i == velofcn_fcn::LayerId::Deconv6b.index() => {
+                stats.candidates
+            }
+            _ => return dense,
+        };
+        dense * cells as f64 / (s.ho * s.wo) as f64
     }
 
     fn layer_times(&self) -> [f64; 8] {
