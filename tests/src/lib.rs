@@ -35,6 +35,8 @@ pub fn bin_dir() -> PathBuf {
             "velofcn-ingest",
             "velofcn-infer",
             "velofcn-detect",
+            "velofcn-bridge",
+            "velofcn-bridge-tap",
         ];
         if names.iter().all(|n| dir.join(n).exists()) {
             return;
@@ -56,6 +58,8 @@ pub fn bin_dir() -> PathBuf {
                 "velofcn-svc-infer",
                 "-p",
                 "velofcn-svc-detect",
+                "-p",
+                "velofcn-bridge",
             ])
             .args(profile)
             .status();
