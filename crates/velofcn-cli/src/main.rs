@@ -13,11 +13,14 @@ mod demo;
 mod detect;
 mod eval;
 mod export;
+mod foxglove_tap;
 mod launch;
 mod launch_restart;
 mod profile;
 mod realism;
+mod record;
 mod train;
+mod view;
 
 #[derive(Parser)]
 #[command(
@@ -52,10 +55,14 @@ enum Command {
     Inspect(inspect::InspectArgs),
     // About and long help come from `realism::Args`.
     Realism(realism::Args),
+    // About and long help come from `record::Args`.
+    Record(record::Args),
     // About and long help come from `simulate::Args`.
     Simulate(simulate::Args),
     /// Train the network on simulated scans or a KITTI training/ tree (config/train.toml).
     Train(train::Args),
+    // About and long help come from `view::Args`.
+    View(view::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -110,8 +117,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Eval(args) => eval::run(args),
         Command::Inspect(a) => inspect::run(a),
         Command::Realism(a) => realism::run(a),
+        Command::Record(a) => record::run(a),
         Command::Simulate(a) => simulate::run(a),
         Command::Train(a) => train::run(a),
+        Command::View(a) => view::run(a),
     }
 }
 

@@ -308,3 +308,26 @@ fn garbage_is_an_error_not_a_panic() {
         Err(FoxgloveError::Mcap(_))
     ));
 }
+
+#[test]
+fn the_shipped_layout_shows_these_topics_in_the_sensor_frame() {
+    let layout: serde_json::Value =
+        serde_json::from_str(include_str!("../../../docs/foxglove-layout.json")).unwrap();
+    let panel = &layout["configById"]["3D!velofcn"];
+    assert_eq!(panel["followTf"], SENSOR_FRAME);
+    for topic in [TOPIC_POINTS, TOPIC_DETECTIONS, TOPIC_TRACKS] {
+        assert_eq!(panel["topics"][topic]["visible"], true, "{topic}");
+    }
+    assert_eq!(panel["topics"][TOPIC_POINTS]["colorField"], "intensity");
+    // Every plotted path is a field of the latency message.
+    let fields = serde_json::from_str::<serde_json::Value>(Latency::SCHEMA).unwrap();
+    let paths = layout["configById"]["Plot!velofcnlatency"]["paths"]
+        .as_array()
+        .unwrap();
+    assert!(paths.len() >= 4);
+    for p in paths {
+        let v = p["value"].as_str().unwrap();
+        let field = v.strip_prefix(&format!("{TOPIC_LATENCY}.")).expect(v);
+        assert!(fields["properties"].get(field).is_some(), "{v}");
+    }
+}
