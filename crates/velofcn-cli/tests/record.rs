@@ -7,7 +7,7 @@ use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 
 use velofcn_foxglove::foxglove::Decode;
@@ -109,6 +109,7 @@ fn demo(prefix: &str) -> Velofcn {
 fn collect_detections(
     prefix: String,
     stop: Arc<AtomicBool>,
+    count: Arc<AtomicUsize>,
 ) -> std::thread::JoinHandle<HashMap<u64, Vec<Detection>>> {
     std::thread::spawn(move || {
         let bus = Bus::new("velofcn_record_test", &prefix).unwrap();
@@ -120,6 +121,7 @@ fn collect_detections(
             waiter.wait(&[&sub], Duration::from_millis(50)).unwrap();
             while let Some(s) = sub.receive().unwrap() {
                 seen.insert(s.header().seq, s.payload().as_slice().to_vec());
+                count.store(seen.len(), Ordering::SeqCst);
             }
         }
         seen
@@ -133,7 +135,8 @@ fn record_writes_frames_of_a_running_pipeline_that_read_back_as_published() {
     let (out, png) = (dir.join("run.mcap"), dir.join("run.png"));
     let prefix = format!("velofcn_rec_{}/", std::process::id());
     let stop = Arc::new(AtomicBool::new(false));
-    let published = collect_detections(prefix.clone(), stop.clone());
+    let count = Arc::new(AtomicUsize::new(0));
+    let published = collect_detections(prefix.clone(), stop.clone(), count);
     let (o, p) = (out.to_str().unwrap(), png.to_str().unwrap());
     let args = [
         "record", "--prefix", &prefix, "--out", o, "--frames", "5", "--png", p,
@@ -274,6 +277,59 @@ fn record_writes_frames_of_a_running_pipeline_that_read_back_as_published() {
         !out.status.success() && err.contains("frame 5 asked for, the file has 5"),
         "{err}"
     );
+}
+
+#[test]
+fn ctrl_c_ends_the_recording_with_a_finished_file() {
+    let _serial = serial();
+    let dir = temp_dir("ctrlc");
+    let out = dir.join("run.mcap");
+    let prefix = format!("velofcn_recc_{}/", std::process::id());
+    let (stop, count) = (
+        Arc::new(AtomicBool::new(false)),
+        Arc::new(AtomicUsize::new(0)),
+    );
+    let published = collect_detections(prefix.clone(), stop.clone(), count.clone());
+    let args = [
+        "record",
+        "--prefix",
+        &prefix,
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    let mut rec = Velofcn::start(&args, Stdio::piped());
+    let _pipeline = demo(&prefix);
+    let end = Instant::now() + Duration::from_secs(240);
+    while count.load(Ordering::SeqCst) < 3 {
+        assert!(Instant::now() < end, "the pipeline published no 3 frames");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    signal(rec.0.id(), SIGINT);
+    let status = rec
+        .wait(Duration::from_secs(30))
+        .expect("record ends on Ctrl-C");
+    assert!(status.success(), "{status}");
+    stop.store(true, Ordering::SeqCst);
+    published.join().unwrap();
+    let mut said = String::new();
+    BufReader::new(rec.0.stdout.take().unwrap())
+        .read_line(&mut said)
+        .unwrap();
+    let n: usize = said
+        .strip_prefix("recorded ")
+        .and_then(|s| s.split(' ').next())
+        .and_then(|s| s.parse().ok())
+        .unwrap_or_else(|| panic!("{said}"));
+    assert!(n >= 1, "{said}");
+    // A finished file: its summary (written at close) counts every message of every channel.
+    let data = std::fs::read(&out).unwrap();
+    let summary = mcap::Summary::read(&data)
+        .unwrap()
+        .expect("a summary section");
+    let stats = summary.stats.expect("statistics");
+    assert_eq!(stats.channel_count as usize, TOPICS.len());
+    assert_eq!(stats.message_count as usize, n * TOPICS.len());
+    assert_eq!(read_recording(&data).unwrap().frames.len(), n);
 }
 
 /// Reads text frames until one has `"op": op`.
