@@ -12,8 +12,8 @@ use velofcn_eval::plot::{Fig1, write_fig1};
 use velofcn_eval::{
     Object, RunNames, evaluate, file_safe, parse_object_line, read_objects, result_label,
 };
-use velofcn_fcn::{Fcn, InferenceContext};
-use velofcn_geom::{Box3, PLANES, PointMapRef, Projector, ProjectorConfig};
+use velofcn_fcn::{BoxHeadContext, Fcn};
+use velofcn_geom::{Box3, PLANES, Plane, PointMapRef, Projector, ProjectorConfig};
 use velofcn_kitti::{Dataset, KITTI_IMAGE_SIZE, ObjectType};
 
 /// Evaluate Car detections the way the KITTI object devkit does: AP/AOS in image space, bird's-eye view and 3D,
@@ -98,6 +98,20 @@ pub struct Args {
     /// Threads for the network's matrix products (1 = sequential).
     #[arg(long, default_value_t = 1)]
     pub threads: usize,
+    /// How the box map is computed: `sparse`, deconv6b only at the candidate cells (what infer runs with the
+    /// shipped config), or `dense`, every cell. Default: the pipeline TOML's `[infer] box_head` for the
+    /// pipeline's stage, `dense` with --paper-nms. The detections are the same up to f32 rounding.
+    #[arg(long, value_enum, conflicts_with = "results")]
+    pub box_head: Option<BoxHeadArg>,
+}
+
+/// `[infer] box_head` on the command line.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum BoxHeadArg {
+    /// deconv6b at the candidate cells only, deconv5b where those read.
+    Sparse,
+    /// Every cell.
+    Dense,
 }
 
 /// How a picked box is made (`velofcn_detector::Refine`).
@@ -128,6 +142,8 @@ const DEFAULT_PIPELINE: &str = "config/pipeline.toml";
 /// A detection stage and the suffix of the file names it writes.
 struct Stage {
     config: DetectConfig,
+    /// The box map's evaluation: the sparse head's threshold, or `None` for the dense one.
+    sparse: Option<f32>,
     /// For the log: what the stage is.
     label: String,
     /// `-pipeline`, `` (the paper's), `-custom`.
@@ -168,8 +184,11 @@ fn stage(args: &Args) -> anyhow::Result<Stage> {
         } else {
             ("the paper's NMS, changed by flags", "-custom")
         };
+        let sparse =
+            (args.box_head == Some(BoxHeadArg::Sparse)).then_some(config.objectness_threshold);
         return Ok(Stage {
             config,
+            sparse,
             label: label.into(),
             suffix: suffix.into(),
         });
@@ -187,12 +206,19 @@ fn stage(args: &Args) -> anyhow::Result<Stage> {
             path.display()
         );
     }
-    let config = velofcn_config::PipelineConfig::load(&path)?.detect;
+    let pipeline = velofcn_config::PipelineConfig::load(&path)?;
+    let config = pipeline.detect;
+    let sparse = match args.box_head {
+        None => pipeline.sparse_box_head(),
+        Some(BoxHeadArg::Sparse) => Some(config.objectness_threshold),
+        Some(BoxHeadArg::Dense) => None,
+    };
     let stem = path
         .file_stem()
         .map_or("pipeline".into(), |s| s.to_string_lossy().into_owned());
     Ok(Stage {
         config,
+        sparse,
         label: format!("the pipeline's ([detect] of {})", path.display()),
         suffix: format!("-{}", file_safe(&stem)),
     })
@@ -213,7 +239,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     let (frames, suffix) = match stage {
         Some(stage) => {
-            eprintln!("detection stage: {}", stage.label);
+            eprintln!(
+                "detection stage: {}; box head: {}",
+                stage.label,
+                if stage.sparse.is_some() {
+                    "sparse (the candidate cells)"
+                } else {
+                    "dense"
+                }
+            );
             (run_model(&args, &stage, &name)?, stage.suffix)
         }
         None => {
@@ -319,7 +353,9 @@ fn run_model(
     }
     let projector = Projector::new(ProjectorConfig::default())?;
     let (rows, cols) = (projector.rows(), projector.cols());
-    let mut ctx = InferenceContext::new(fcn.config(), 1, rows, cols)?;
+    let mut ctx = BoxHeadContext::new(fcn.config(), rows, cols, stage.sparse)?;
+    let (n_obj, n_box) = ctx.output_lens();
+    let (mut obj, mut boxes) = (vec![0.0f32; n_obj], vec![0.0f32; n_box]);
     let mut detector = Detector::new(stage.config)?;
     let par = velofcn_fcn::par_for(args.threads);
     let names = RunNames::new(name, dataset.len(), &stage.suffix);
@@ -334,12 +370,16 @@ fn run_model(
     for id in dataset.ids() {
         let frame = dataset.frame(id)?;
         projector.project_into(&frame.points, &mut map)?;
-        let out = ctx.forward(&fcn, &map[..2 * n], par)?;
-        detector.detect(
-            PointMapRef::new(rows, cols, &map)?,
-            out.objectness,
-            out.boxes,
+        let view = PointMapRef::new(rows, cols, &map)?;
+        ctx.forward_into(
+            &fcn,
+            view.fcn_input(),
+            view.plane(Plane::Mask),
+            &mut obj,
+            &mut boxes,
+            par,
         )?;
+        detector.detect(view, &obj, &boxes)?;
         let dets = detector.detections();
         // Result lines, then the evaluator reads exactly what the files say (two decimals), like the devkit.
         let mut text = String::new();
@@ -376,7 +416,7 @@ fn run_model(
             let gt_other = gt_box(&|k| matches!(k, ObjectType::Van | ObjectType::Truck));
             let fig = Fig1 {
                 map: PointMapRef::new(rows, cols, &map[..PLANES * n])?,
-                objectness: &out.objectness[n..2 * n],
+                objectness: &obj[n..2 * n],
                 candidates: &cand,
                 detections: &det_boxes,
                 gt_cars: &gt_cars,

@@ -311,6 +311,11 @@ pub enum ConfigError {
 }
 
 impl PipelineConfig {
+    /// The objectness threshold of the sparse box head (`[detect] objectness_threshold`) when `[infer]
+    /// box_head = "sparse"`, `None` for the dense one: the argument of `velofcn_fcn::BoxHeadContext::new`.
+    pub fn sparse_box_head(&self) -> Option<f32> {
+        (self.infer.box_head == BoxHead::Sparse).then_some(self.detect.objectness_threshold)
+    }
     /// Reads, parses and validates `path`.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let text = std::fs::read_to_string(path).map_err(|error| ConfigError::Read {

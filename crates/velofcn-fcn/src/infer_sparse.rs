@@ -183,5 +183,84 @@ impl SparseInferenceContext {
     }
 }
 
+/// Either context behind one call, for callers whose config picks the box head (infer's `[infer] box_head`,
+/// `velofcn eval`, `fcn-bench`).
+pub enum BoxHeadContext {
+    /// Every cell of the box map ([`InferenceContext::forward_into`]).
+    Dense(Box<crate::InferenceContext>),
+    /// The candidates only, with the detector's objectness threshold ([`SparseInferenceContext::forward_into`]).
+    Sparse {
+        /// The context.
+        ctx: Box<SparseInferenceContext>,
+        /// `DetectConfig::objectness_threshold`.
+        threshold: f32,
+    },
+}
+
+impl BoxHeadContext {
+    /// A context for `[1, 2, h, w]` inputs: sparse with `threshold` when given, dense otherwise.
+    pub fn new(
+        config: &FcnConfig,
+        h: usize,
+        w: usize,
+        sparse_threshold: Option<f32>,
+    ) -> Result<Self> {
+        Ok(match sparse_threshold {
+            None => Self::Dense(Box::new(crate::InferenceContext::new(config, 1, h, w)?)),
+            Some(threshold) => Self::Sparse {
+                ctx: Box::new(SparseInferenceContext::new(config, h, w)?),
+                threshold,
+            },
+        })
+    }
+
+    /// Number of values of `(objectness, boxes)`.
+    pub fn output_lens(&self) -> (usize, usize) {
+        match self {
+            Self::Dense(c) => c.output_lens(),
+            Self::Sparse { ctx, .. } => ctx.output_lens(),
+        }
+    }
+
+    /// Per-layer wall times of the last forward, seconds.
+    pub fn layer_times(&self) -> [f64; 8] {
+        match self {
+            Self::Dense(c) => c.layer_times(),
+            Self::Sparse { ctx, .. } => ctx.layer_times(),
+        }
+    }
+
+    /// One forward into caller buffers; `valid` (the point map's mask plane) is read by the sparse head only.
+    /// Returns what the sparse head computed (`None` for the dense context).
+    #[allow(clippy::too_many_arguments)]
+    pub fn forward_into(
+        &mut self,
+        fcn: &Fcn,
+        input: &[f32],
+        valid: &[f32],
+        objectness_out: &mut [f32],
+        boxes_out: &mut [f32],
+        par: Par,
+    ) -> Result<Option<SparseStats>> {
+        match self {
+            Self::Dense(c) => {
+                c.forward_into(fcn, input, objectness_out, boxes_out, par)?;
+                Ok(None)
+            }
+            Self::Sparse { ctx, threshold } => ctx
+                .forward_into(
+                    fcn,
+                    input,
+                    valid,
+                    *threshold,
+                    objectness_out,
+                    boxes_out,
+                    par,
+                )
+                .map(Some),
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests;

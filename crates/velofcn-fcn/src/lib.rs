@@ -71,7 +71,7 @@ pub fn par_for(threads: usize) -> Par {
     }
 }
 pub use infer::{FcnOutput, InferenceContext};
-pub use infer_sparse::{SparseInferenceContext, SparseStats};
+pub use infer_sparse::{BoxHeadContext, SparseInferenceContext, SparseStats};
 pub use io::CONFIG_KEY;
 pub use model::{Fcn, Gradients, LayerParams};
 pub use update::{Adam, Sgd};

@@ -2,8 +2,10 @@
 //! and box maps are written once, straight into the loaned `velofcn/box_map` sample.
 
 use anyhow::Result;
-use velofcn_config::{BoxHead, PipelineConfig};
-use velofcn_fcn::{Fcn, FcnConfig, InferenceContext, Par, SparseInferenceContext};
+#[cfg(test)]
+use velofcn_config::BoxHead;
+use velofcn_config::PipelineConfig;
+use velofcn_fcn::{BoxHeadContext, Fcn, FcnConfig, Par};
 use velofcn_geom::{Plane, PointMapRef};
 use velofcn_ipc::Bus;
 use velofcn_msgs::{Stage, point_map};
@@ -15,18 +17,9 @@ use crate::stage::{Task, Verdict, serve};
 /// planes, the 24 box planes of eq. 3, then the 2 front/rear planes).
 pub struct Infer {
     fcn: Fcn,
-    head: Head,
+    head: BoxHeadContext,
     par: Par,
     dims: (usize, usize),
-}
-
-/// The dense context, or the sparse one with detect's candidate threshold.
-enum Head {
-    Dense(Box<InferenceContext>),
-    Sparse {
-        ctx: Box<SparseInferenceContext>,
-        threshold: f32,
-    },
 }
 
 impl std::fmt::Debug for Infer {
@@ -57,18 +50,7 @@ impl Task for Infer {
     fn new(config: &PipelineConfig, threads: usize) -> Result<Self> {
         let (rows, cols) = (config.projection.rows, config.projection.cols);
         let fcn = load_model(config)?;
-        let head = match config.infer.box_head {
-            BoxHead::Dense => Head::Dense(Box::new(InferenceContext::new(
-                fcn.config(),
-                1,
-                rows,
-                cols,
-            )?)),
-            BoxHead::Sparse => Head::Sparse {
-                ctx: Box::new(SparseInferenceContext::new(fcn.config(), rows, cols)?),
-                threshold: config.detect.objectness_threshold,
-            },
-        };
+        let head = BoxHeadContext::new(fcn.config(), rows, cols, config.sparse_box_head())?;
         let par = velofcn_fcn::par_for(threads);
         tracing::info!(rows, cols, threads, box_head = ?config.infer.box_head, "network ready");
         Ok(Self {
@@ -93,22 +75,14 @@ impl Task for Infer {
         let n = self.dims.0 * self.dims.1;
         let (objectness, rest) = out.split_at_mut(2 * n);
         let (boxes, unknown) = rest.split_at_mut(self.fcn.config().deconv6b.out_channels * n);
-        match &mut self.head {
-            Head::Dense(ctx) => {
-                ctx.forward_into(&self.fcn, points.fcn_input(), objectness, boxes, self.par)?
-            }
-            Head::Sparse { ctx, threshold } => {
-                ctx.forward_into(
-                    &self.fcn,
-                    points.fcn_input(),
-                    points.plane(Plane::Mask),
-                    *threshold,
-                    objectness,
-                    boxes,
-                    self.par,
-                )?;
-            }
-        }
+        self.head.forward_into(
+            &self.fcn,
+            points.fcn_input(),
+            points.plane(Plane::Mask),
+            objectness,
+            boxes,
+            self.par,
+        )?;
         unknown.fill(0.5);
         Ok(Verdict::Publish)
     }
@@ -163,7 +137,7 @@ mod tests {
         );
 
         let fcn = load_model(&c).unwrap();
-        let mut ctx = InferenceContext::new(fcn.config(), 1, rows, cols).unwrap();
+        let mut ctx = velofcn_fcn::InferenceContext::new(fcn.config(), 1, rows, cols).unwrap();
         let want = ctx.forward(&fcn, map.view().fcn_input(), Par::Seq).unwrap();
         let n = rows * cols;
         assert_eq!(&out[..2 * n], want.objectness);
@@ -215,7 +189,7 @@ mod tests {
                 }
             }
         }
-        let mut det = velofcn_detector::Detector::new(c.detect.clone()).unwrap();
+        let mut det = velofcn_detector::Detector::new(c.detect).unwrap();
         let boxes = |out: &[f32], det: &mut velofcn_detector::Detector| {
             det.detect(map.view(), &out[..2 * n], &out[2 * n..28 * n])
                 .unwrap()
@@ -241,9 +215,7 @@ mod tests {
         let fcn = Fcn::init(config, 3).unwrap();
         let (rows, cols) = (c.projection.rows, c.projection.cols);
         let mut infer = Infer {
-            head: Head::Dense(Box::new(
-                InferenceContext::new(fcn.config(), 1, rows, cols).unwrap(),
-            )),
+            head: BoxHeadContext::new(fcn.config(), rows, cols, None).unwrap(),
             fcn,
             par: Par::Seq,
             dims: (rows, cols),

@@ -15,7 +15,7 @@ use std::error::Error;
 use std::path::PathBuf;
 use std::time::Instant;
 use velofcn_fcn::{
-    Adam, Fcn, FcnConfig, Gradients, InferenceContext, Par, SparseInferenceContext, TrainContext,
+    Adam, BoxHeadContext, Fcn, FcnConfig, Gradients, Par, SparseStats, TrainContext,
 };
 
 mod peak;
@@ -187,7 +187,7 @@ fn forward(a: &ForwardArgs) -> Res<()> {
         times.push(t.elapsed().as_secs_f64());
         layer_times.push(run.layer_times());
     }
-    if let Runner::Sparse { stats, .. } = &run {
+    if let Some(stats) = run.stats {
         println!(
             "sparse box head: threshold={} candidates={} deconv5b_cells={}",
             a.threshold, stats.candidates, stats.deconv5b_cells
@@ -241,64 +241,38 @@ fn forward(a: &ForwardArgs) -> Res<()> {
     Ok(())
 }
 
-/// The dense context, or the sparse one with its valid mask and output buffers.
-enum Runner {
-    Dense(Box<InferenceContext>),
-    Sparse {
-        ctx: Box<SparseInferenceContext>,
-        valid: Vec<f32>,
-        threshold: f32,
-        obj: Vec<f32>,
-        boxes: Vec<f32>,
-        stats: velofcn_fcn::SparseStats,
-    },
+/// The dense or the sparse context with its valid mask (d != 0), its output buffers and the sparse head's
+/// counts of the last forward.
+struct Runner {
+    head: BoxHeadContext,
+    valid: Vec<f32>,
+    obj: Vec<f32>,
+    boxes: Vec<f32>,
+    stats: Option<SparseStats>,
 }
 
 impl Runner {
     fn new(fcn: &Fcn, input: &[f32], a: &ForwardArgs) -> Res<Self> {
-        if !a.sparse {
-            return Ok(Self::Dense(Box::new(InferenceContext::new(
-                fcn.config(),
-                1,
-                H,
-                W,
-            )?)));
-        }
-        let ctx = SparseInferenceContext::new(fcn.config(), H, W)?;
-        let (lo, lb) = ctx.output_lens();
-        let valid = input[..H * W]
-            .iter()
-            .map(|&d| (d != 0.0) as u8 as f32)
-            .collect();
-        Ok(Self::Sparse {
-            ctx: Box::new(ctx),
-            valid,
-            threshold: a.threshold,
+        let head = BoxHeadContext::new(fcn.config(), H, W, a.sparse.then_some(a.threshold))?;
+        let (lo, lb) = head.output_lens();
+        Ok(Self {
+            head,
+            valid: input[..H * W]
+                .iter()
+                .map(|&d| (d != 0.0) as u8 as f32)
+                .collect(),
             obj: vec![0.0; lo],
             boxes: vec![0.0; lb],
-            stats: Default::default(),
+            stats: None,
         })
     }
 
     /// One forward; the objectness and box maps.
     fn forward(&mut self, fcn: &Fcn, input: &[f32], p: Par) -> Res<(&[f32], &[f32])> {
-        match self {
-            Self::Dense(ctx) => {
-                let out = ctx.forward(fcn, input, p)?;
-                Ok((out.objectness, out.boxes))
-            }
-            Self::Sparse {
-                ctx,
-                valid,
-                threshold,
-                obj,
-                boxes,
-                stats,
-            } => {
-                *stats = ctx.forward_into(fcn, input, valid, *threshold, obj, boxes, p)?;
-                Ok((obj, boxes))
-            }
-        }
+        self.stats =
+            self.head
+                .forward_into(fcn, input, &self.valid, &mut self.obj, &mut self.boxes, p)?;
+        Ok((&self.obj, &self.boxes))
     }
 
     /// Multiply-adds layer `i` did in the last forward: the dense count, or for the sparse deconv5b and
@@ -306,23 +280,16 @@ impl Runner {
     fn macs(&self, shapes: &[velofcn_fcn::LayerShape], i: usize) -> f64 {
         let s = &shapes[i];
         let dense = s.macs(velofcn_fcn::LAYERS[i].is_deconv()) as f64;
-        let cells = match self {
-            Self::Sparse { stats, .. } if i == velofcn_fcn::LayerId::Deconv5b.index() => {
-                stats.deconv5b_cells
-            }
-            Self::Sparse { stats, .. } if i == velofcn_fcn::LayerId::Deconv6b.index() => {
-                stats.candidates
-            }
+        let cells = match self.stats {
+            Some(st) if i == velofcn_fcn::LayerId::Deconv5b.index() => st.deconv5b_cells,
+            Some(st) if i == velofcn_fcn::LayerId::Deconv6b.index() => st.candidates,
             _ => return dense,
         };
         dense * cells as f64 / (s.ho * s.wo) as f64
     }
 
     fn layer_times(&self) -> [f64; 8] {
-        match self {
-            Self::Dense(ctx) => ctx.layer_times(),
-            Self::Sparse { ctx, .. } => ctx.layer_times(),
-        }
+        self.head.layer_times()
     }
 }
 
