@@ -57,7 +57,7 @@ struct Bridge {
 }
 
 impl Bridge {
-    fn start(config: &PathBuf, prefix: &str) -> Self {
+    fn start(config: &std::path::Path, prefix: &str) -> Self {
         let stats = config.with_extension("stats.json");
         let _ = std::fs::remove_file(&stats);
         let cfg = config.display().to_string();

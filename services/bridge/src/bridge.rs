@@ -7,7 +7,7 @@
 //! most Zenoh's short wait before it drops. Without a session (a client whose router is down),
 //! samples are still read and counted, and the open is retried with a back-off.
 
-use std::path::PathBuf;
+use std::path::Path;
 use std::time::{Duration, Instant};
 
 use anyhow::Result;
@@ -68,7 +68,7 @@ pub fn publish(publisher: Option<&Publisher<'_>>, payload: &[u8], c: &mut KeyCou
     match p.put(payload).wait() {
         Err(e) => {
             c.failed += 1;
-            if c.failed == 1 || c.failed % 100 == 0 {
+            if c.failed == 1 || c.failed.is_multiple_of(100) {
                 tracing::warn!(key = %p.key_expr(), failed = c.failed, error = %e, "put failed");
             }
         }
@@ -225,7 +225,7 @@ impl Bridge {
         bus: &Bus,
         stopping: impl Fn() -> bool,
         stats_every: Duration,
-        stats_file: Option<&PathBuf>,
+        stats_file: Option<&Path>,
     ) -> Result<BridgeCounts> {
         let mut last_cleanup = Instant::now();
         let mut last_stats = Instant::now();
@@ -255,7 +255,7 @@ impl Bridge {
         Ok(self.counts())
     }
 
-    fn report(&self, what: &'static str, stats_file: Option<&PathBuf>) -> Result<()> {
+    fn report(&self, what: &'static str, stats_file: Option<&Path>) -> Result<()> {
         let c = self.counts();
         let (d, t) = (c.detections, c.tracks);
         tracing::info!(
@@ -282,7 +282,7 @@ impl Bridge {
 
 /// Writes `c` as JSON to `path` (through a temporary file and a rename, so that a reader never
 /// sees half a file).
-pub fn write_stats(path: &PathBuf, c: &BridgeCounts) -> Result<()> {
+pub fn write_stats(path: &Path, c: &BridgeCounts) -> Result<()> {
     use anyhow::Context;
     let tmp = path.with_extension("tmp");
     let text = serde_json::to_vec(c)?;

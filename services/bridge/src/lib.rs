@@ -62,7 +62,7 @@ pub fn main() -> Result<()> {
         &bus,
         || stop.load(std::sync::atomic::Ordering::Relaxed),
         every,
-        args.stats_file.as_ref(),
+        args.stats_file.as_deref(),
     )?;
     Ok(())
 }
