@@ -56,3 +56,15 @@ pub enum Error {
 
 /// Result with this crate's [`Error`].
 pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+/// [`Error::Shape`] for the first `(what, expected, got)` whose lengths differ.
+pub(crate) fn check_lens(lens: &[(&'static str, usize, usize)]) -> Result<()> {
+    match lens.iter().find(|(_, expected, got)| got != expected) {
+        Some(&(what, expected, got)) => Err(Error::Shape {
+            what,
+            expected,
+            got,
+        }),
+        None => Ok(()),
+    }
+}

@@ -1,7 +1,7 @@
 //! Inference: a context with every buffer preallocated for one input size.
 
 use crate::config::{BOX_CHANNELS, FcnConfig, HEADING_CHANNELS, LayerId, OBJ_CHANNELS};
-use crate::error::{Error, Result};
+use crate::error::{Result, check_lens};
 use crate::layers::{softmax_channels, softmax2_in_place};
 use crate::model::Fcn;
 use crate::net::Forward;
@@ -82,7 +82,7 @@ impl InferenceContext {
     /// [`FcnOutput::boxes`]) is computed straight into `boxes_out`, with no intermediate copy. Makes no heap allocation after the
     /// context's first forward.
     ///
-    /// Errors: as [`InferenceContext::forward`], and [`Error::Shape`] when an output's length is not
+    /// Errors: as [`InferenceContext::forward`], and [`crate::Error::Shape`] when an output's length is not
     /// [`InferenceContext::output_lens`] (nothing is written then).
     pub fn forward_into(
         &mut self,
@@ -93,18 +93,10 @@ impl InferenceContext {
         par: Par,
     ) -> Result<()> {
         let (obj, boxes) = self.output_lens();
-        for (what, expected, got) in [
+        check_lens(&[
             ("objectness_out", obj, objectness_out.len()),
             ("boxes_out", boxes, boxes_out.len()),
-        ] {
-            if got != expected {
-                return Err(Error::Shape {
-                    what,
-                    expected,
-                    got,
-                });
-            }
-        }
+        ])?;
         self.fwd.run_into(fcn, input, Some(&mut *boxes_out), par)?;
         softmax_batch(
             &self.fwd.acts[LayerId::Deconv6a.index()],

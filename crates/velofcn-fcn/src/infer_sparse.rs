@@ -8,7 +8,7 @@
 //! the order of the f32 sums); every other cell of the box map holds NaN ("not computed").
 
 use crate::config::{BOX_CHANNELS, FcnConfig, LayerId, OBJ_CHANNELS};
-use crate::error::{Error, Result};
+use crate::error::{Result, check_lens};
 use crate::layers::{softmax_channels, softmax2_in_place};
 use crate::model::Fcn;
 use crate::net::Forward;
@@ -102,19 +102,11 @@ impl SparseInferenceContext {
     ) -> Result<SparseStats> {
         let n = self.fwd.h * self.fwd.w;
         let (obj, boxes) = self.output_lens();
-        for (what, expected, got) in [
+        check_lens(&[
             ("valid", n, valid.len()),
             ("objectness_out", obj, objectness_out.len()),
             ("boxes_out", boxes, boxes_out.len()),
-        ] {
-            if got != expected {
-                return Err(Error::Shape {
-                    what,
-                    expected,
-                    got,
-                });
-            }
-        }
+        ])?;
         self.fwd.run(fcn, input, par)?;
         softmax_channels(
             &self.fwd.acts[LayerId::Deconv6a.index()],

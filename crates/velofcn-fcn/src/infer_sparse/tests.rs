@@ -1,4 +1,5 @@
 use super::*;
+use crate::Error;
 use crate::InferenceContext;
 use crate::reference::noise;
 
