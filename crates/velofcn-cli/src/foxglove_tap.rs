@@ -126,7 +126,18 @@ pub struct Until<'a> {
     pub t0: Instant,
 }
 
-impl Until<'_> {
+impl<'a> Until<'a> {
+    /// A run that starts now and ends on `stop`, after `frames` frames (0: no limit) or after `seconds`
+    /// (0 or less: no limit).
+    pub fn starting_now(stop: &'a AtomicBool, frames: u64, seconds: f64) -> Self {
+        Self {
+            stop,
+            frames,
+            duration: Duration::from_secs_f64(seconds.max(0.0)),
+            t0: Instant::now(),
+        }
+    }
+
     /// Whether the run is over after `frames` frames.
     pub fn done(&self, frames: u64) -> bool {
         self.stop.load(Ordering::SeqCst)

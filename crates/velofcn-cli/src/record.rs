@@ -2,7 +2,7 @@
 //! recorded frame as a bird's-eye view, read back from the file.
 
 use std::path::{Path, PathBuf};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use anyhow::{Context, Result, bail};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -81,12 +81,7 @@ pub fn run(a: Args) -> Result<()> {
     );
     let bar = progress(a.frames)?;
     let clock = clock_now();
-    let until = Until {
-        stop: &stop,
-        frames: a.frames,
-        duration: Duration::from_secs_f64(a.duration.max(0.0)),
-        t0: Instant::now(),
-    };
+    let until = Until::starting_now(&stop, a.frames, a.duration);
     while !until.done(recorder.frames()) {
         let mut seq = None;
         tap.poll(Duration::from_millis(100), |f| {

@@ -59,12 +59,7 @@ pub fn run(a: Args) -> Result<()> {
         c.ipc.prefix
     );
     let clock = clock_now();
-    let until = Until {
-        stop: &stop,
-        frames: a.frames,
-        duration: Duration::from_secs_f64(a.duration.max(0.0)),
-        t0: Instant::now(),
-    };
+    let until = Until::starting_now(&stop, a.frames, a.duration);
     let interval = Duration::from_secs_f64(a.interval.max(0.0));
     let mut last = Instant::now();
     let mut sent = 0u64;
