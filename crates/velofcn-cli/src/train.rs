@@ -17,8 +17,8 @@ use velofcn_fcn::Fcn;
 use velofcn_geom::Projector;
 use velofcn_train::checkpoint::{self, CheckpointMeta, FORMAT};
 use velofcn_train::{
-    FrameSource, KittiData, KittiSource, SimSource, StepReport, TrainFile, Trainer, ValReport,
-    dataset_stats,
+    FrameSource, KittiData, KittiSource, MixedSource, PseudoData, SimSource, StepReport, TrainFile,
+    Trainer, ValReport, dataset_stats,
 };
 
 /// Flags of `velofcn train`.
@@ -67,6 +67,13 @@ pub struct Args {
     /// Frame ids to validate on (with --kitti).
     #[arg(long)]
     val_ids: Option<PathBuf>,
+    /// Self-training: mix this KITTI tree of real scans, labelled by the model itself (`velofcn detect
+    /// --pseudo-labels`), among the simulated frames.
+    #[arg(long, value_name = "DIR", conflicts_with = "kitti")]
+    pseudo: Option<PathBuf>,
+    /// Share of the training frames taken from --pseudo, in (0, 1).
+    #[arg(long, default_value_t = 0.25, requires = "pseudo")]
+    pseudo_fraction: f64,
     /// Continue the checkpoint at --out (its config wins over the file's, except the run settings).
     #[arg(long)]
     resume: bool,
@@ -119,6 +126,12 @@ fn apply_flags(f: &mut TrainFile, a: &Args) {
             val_ids: a.val_ids.clone(),
         });
     }
+    if let Some(dir) = &a.pseudo {
+        f.pseudo = Some(PseudoData {
+            dir: dir.clone(),
+            fraction: a.pseudo_fraction,
+        });
+    }
 }
 
 type Sources = (Box<dyn FrameSource>, Option<Box<dyn FrameSource>>);
@@ -155,6 +168,14 @@ fn sources(f: &TrainFile, quiet: bool) -> Result<Sources> {
         Box::new(mem)
     } else {
         Box::new(sim)
+    };
+    let train = match &f.pseudo {
+        Some(p) => {
+            let real = KittiSource::open(&p.dir, None)
+                .with_context(|| format!("opening the pseudo-labelled tree {}", p.dir.display()))?;
+            Box::new(MixedSource::new(train, Box::new(real), p.fraction)?)
+        }
+        None => train,
     };
     let val = (f.sim_val.count > 0)
         .then(|| SimSource::new(f.sim_val.clone()))
@@ -259,6 +280,7 @@ pub fn run(a: Args) -> Result<()> {
                     "sim_train": file.sim_train,
                     "sim_val": file.sim_val,
                     "kitti": file.kitti,
+                    "pseudo": file.pseudo,
                     "dataset_stats": stats,
                 }),
                 last_step: None,

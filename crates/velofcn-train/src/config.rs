@@ -20,6 +20,17 @@ pub struct KittiData {
     pub val_ids: Option<PathBuf>,
 }
 
+/// Self-training: a KITTI tree of real scans whose labels the model itself wrote (`velofcn detect
+/// --pseudo-labels`), mixed among the simulated training frames.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PseudoData {
+    /// The `training/` tree (`velodyne/`, `calib/`, `label_2/`).
+    pub dir: PathBuf,
+    /// Share of the training frames drawn from it, in (0, 1); its few scans are repeated to make it up.
+    pub fraction: f64,
+}
+
 /// How the command runs: where checkpoints go, how often, for how long.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -65,6 +76,8 @@ pub struct TrainFile {
     pub sim_val: SimDataConfig,
     /// A KITTI tree instead of the simulator.
     pub kitti: Option<KittiData>,
+    /// Pseudo-labelled real scans mixed among the simulated frames (not with `kitti`).
+    pub pseudo: Option<PseudoData>,
 }
 
 impl Default for TrainFile {
@@ -79,6 +92,7 @@ impl Default for TrainFile {
                 ..SimDataConfig::default()
             },
             kitti: None,
+            pseudo: None,
         }
     }
 }
@@ -116,6 +130,20 @@ impl TrainFile {
                 reason: "validation frames overlap the training frames".into(),
             });
         }
+        if let Some(p) = &self.pseudo {
+            if self.kitti.is_some() {
+                return Err(TrainError::Config {
+                    field: "pseudo",
+                    reason: "mixes into simulated frames; not with [kitti]".into(),
+                });
+            }
+            if !(p.fraction > 0.0 && p.fraction < 1.0) {
+                return Err(TrainError::Config {
+                    field: "pseudo.fraction",
+                    reason: format!("{} is not in (0, 1)", p.fraction),
+                });
+            }
+        }
         if !(self.run.max_minutes.is_finite() && self.run.max_minutes >= 0.0) {
             return Err(TrainError::Config {
                 field: "run.max_minutes",
@@ -145,5 +173,13 @@ mod tests {
         assert!(bad.unwrap_err().to_string().contains("sede"));
         let overlap = "[sim_val]\nfirst = 10\n";
         assert!(TrainFile::parse(overlap, Path::new("x.toml")).is_err());
+        let pseudo = "[pseudo]\ndir = \"p\"\nfraction = 0.2\n";
+        let f = TrainFile::parse(pseudo, Path::new("x.toml")).unwrap();
+        assert_eq!(f.pseudo.map(|p| p.fraction), Some(0.2));
+        let over = "[pseudo]\ndir = \"p\"\nfraction = 1.0\n";
+        let e = TrainFile::parse(over, Path::new("x.toml")).unwrap_err();
+        assert!(e.to_string().contains("pseudo.fraction"), "{e}");
+        let both = "[pseudo]\ndir = \"p\"\nfraction = 0.2\n[kitti]\ndir = \"k\"\n";
+        assert!(TrainFile::parse(both, Path::new("x.toml")).is_err());
     }
 }

@@ -34,7 +34,7 @@ pub mod val_ap;
 
 pub use augment::{AugmentConfig, RigidTransform};
 pub use checkpoint::CheckpointMeta;
-pub use config::{KittiData, RunConfig, TrainFile};
+pub use config::{KittiData, PseudoData, RunConfig, TrainFile};
 pub use error::{Result, TrainError};
 pub use kitti::{KittiSource, truth_from_labels};
 pub use loss::{Loss, LossConfig, LossParts, cell_weights};
@@ -42,6 +42,6 @@ pub use optim::{OptimConfig, OptimKind, Optimizer};
 pub use raydrop::{RayDrop, RayDropConfig};
 pub use sample::{GroundTruth, LabelledView, Sample, TrainFrame};
 pub use sim::{SimDataConfig, SimSource, truth_from_sim};
-pub use source::{FrameSource, MemorySource, crop_to_front};
+pub use source::{FrameSource, MemorySource, MixedSource, crop_to_front};
 pub use trainer::{DatasetStats, StepReport, TrainConfig, Trainer, ValReport, dataset_stats};
 pub use val_ap::ApAccumulator;
