@@ -14,6 +14,8 @@ use velofcn_fcn::{Fcn, InferenceContext};
 use velofcn_geom::{Box3, Plane, PointMapRef, Projector};
 use velofcn_kitti::{Calib, KITTI_IMAGE_SIZE, Label, ObjectType, read_velodyne, velodyne_scans};
 
+use crate::pseudo::{PseudoCounts, PseudoLabels};
+
 /// Filled map cells below which a scan does not look like a 64-laser sensor's (an HDL-64E fills about 20,000
 /// of the 32,768 cells of the 64 x 512 front view; a VLP-16 about 1,700).
 pub const SPARSE_CELLS: usize = 10_000;
@@ -64,6 +66,17 @@ pub struct Args {
     /// Threads for the network's matrix products (1 = sequential).
     #[arg(long, default_value_t = 1)]
     pub threads: usize,
+    /// Self-training: also write a KITTI training tree here (`velodyne/`, `calib/`, `label_2/`) labelled by these
+    /// detections, for `velofcn train --pseudo DIR`. Needs DATA/calib/.
+    #[arg(long, value_name = "DIR")]
+    pub pseudo_labels: Option<PathBuf>,
+    /// With --pseudo-labels: detections at or above this confidence become `Car` labels.
+    #[arg(long, default_value_t = 0.5, requires = "pseudo_labels")]
+    pub keep_confidence: f32,
+    /// With --pseudo-labels: detections at or above this confidence (and below --keep-confidence) become `Van`
+    /// labels, which the loss ignores; lower ones are not written, so their cells are taught as background.
+    #[arg(long, default_value_t = 0.1, requires = "pseudo_labels")]
+    pub ignore_confidence: f32,
 }
 
 /// One frame of the summary.
@@ -121,7 +134,7 @@ fn lidar_label(b: &Box3, score: f64) -> Label {
 }
 
 /// The result line of a lidar-frame box in the camera frame of `calib`, also when it does not reach the image.
-fn camera_label(calib: &Calib, b: &Box3, score: f64) -> Label {
+pub(crate) fn camera_label(calib: &Calib, b: &Box3, score: f64) -> Label {
     result_label(calib, b, score, KITTI_IMAGE_SIZE).unwrap_or_else(|| {
         let (location, dimensions, rotation_y, alpha) = calib.box_to_label_fields(b);
         Label {
@@ -180,6 +193,20 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let (data_dir, bev_dir) = (args.out.join("data"), args.out.join("bev"));
     create(&data_dir)?;
     create(&bev_dir)?;
+    let pseudo = match &args.pseudo_labels {
+        Some(dir) if !camera => bail!(
+            "--pseudo-labels {}: {} has no calib/, and labels are written in the camera frame",
+            dir.display(),
+            args.data.display()
+        ),
+        Some(dir) => Some(PseudoLabels::create(
+            dir,
+            args.keep_confidence,
+            args.ignore_confidence,
+        )?),
+        None => None,
+    };
+    let mut pseudo_counts = PseudoCounts::default();
     let view = BevView::default();
     let mut map = vec![0.0f32; projector.map_len()];
     let mut frames = Vec::with_capacity(scans.len());
@@ -189,9 +216,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             .and_then(|s| s.to_str())
             .with_context(|| format!("{}: not a UTF-8 file name", scan.display()))?
             .to_string();
+        let calib_file = calib_dir.join(format!("{id}.txt"));
         let calib = if camera {
-            let p = calib_dir.join(format!("{id}.txt"));
-            Some(Calib::read(&p).with_context(|| format!("calibration of {}", scan.display()))?)
+            Some(
+                Calib::read(&calib_file)
+                    .with_context(|| format!("calibration of {}", scan.display()))?,
+            )
         } else {
             None
         };
@@ -234,6 +264,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
         let txt = data_dir.join(format!("{id}.txt"));
         std::fs::write(&txt, text).with_context(|| format!("writing {}", txt.display()))?;
+        if let (Some(p), Some(c)) = (&pseudo, &calib) {
+            let n = p.write(&id, scan, &calib_file, c, dets)?;
+            pseudo_counts.cars += n.cars;
+            pseudo_counts.ignored += n.ignored;
+        }
         let boxes: Vec<Box3> = dets.iter().map(|d| d.bbox).collect();
         let (xs, ys) = (pm.plane(Plane::X), pm.plane(Plane::Y));
         let cloud: Vec<[f64; 2]> = (0..n)
@@ -290,6 +325,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let json = args.out.join("summary.json");
     std::fs::write(&json, serde_json::to_string_pretty(&summary)?)
         .with_context(|| format!("writing {}", json.display()))?;
+    if let Some(dir) = &args.pseudo_labels {
+        eprintln!(
+            "pseudo-labels in {}: {} cars (confidence >= {}), {} ignored boxes (>= {})",
+            dir.display(),
+            pseudo_counts.cars,
+            args.keep_confidence,
+            pseudo_counts.ignored,
+            args.ignore_confidence
+        );
+    }
     if summary.sparse_frames > 0 {
         eprintln!(
             "warning: {} of {} scans filled fewer than {SPARSE_CELLS} map cells: not a 64-laser sensor?",

@@ -17,6 +17,7 @@ mod foxglove_tap;
 mod launch;
 mod launch_restart;
 mod profile;
+mod pseudo;
 mod realism;
 mod record;
 mod train;
