@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use anyhow::{Context, bail};
 use indicatif::{ProgressBar, ProgressStyle};
 use velofcn_config::PipelineConfig;
-use velofcn_detector::{ConfidenceConfig, Detector, MAX_KNOTS};
+use velofcn_detector::{ConfidenceConfig, Detector, MAX_KNOTS, f1_gate};
 use velofcn_eval::plot::{Canvas, Rgb};
 use velofcn_fcn::{Fcn, InferenceContext};
 use velofcn_geom::{Box3, PointMapRef, Projector, bev_iou};
@@ -33,7 +33,9 @@ const BINS: usize = 10;
 /// Prints the `[detect.confidence]` table to paste into the pipeline config, the reliability of the fitted table
 /// on the tuning frames (and on `--check-seed` frames: report only, never fitted on), with the expected
 /// calibration error (ECE: the count-weighted mean over 10 bins of |observed rate - mean confidence|), and draws
-/// the reliability diagram to `--png`. Seed 1 (the shipped model's training frames) and seed 7 (the held-out test
+/// the reliability diagram to `--png`. It also prints the `[detect] min_confidence` gate that maximises F1 on the
+/// tuning frames under the new table (recall against every car of the scenes); the fit itself runs with the gate
+/// off, on every detection. Seed 1 (the shipped model's training frames) and seed 7 (the held-out test
 /// frames) are refused for fitting.
 #[derive(clap::Args, Debug)]
 #[command(
@@ -90,6 +92,8 @@ struct Outcomes {
     samples: Vec<(f32, f32, bool)>,
     /// False detections whose best overlap is a van or a truck.
     on_vans: usize,
+    /// Ground-truth cars in the frames (every car of the scenes).
+    cars: usize,
 }
 
 impl Runner {
@@ -99,7 +103,11 @@ impl Runner {
         let ctx = InferenceContext::new(fcn.config(), 1, projector.rows(), projector.cols())?;
         Ok(Self {
             map: vec![0.0; projector.map_len()],
-            detector: Detector::new(cfg.detect)?,
+            // Every detection, also those the config's gate would drop: the fit and the gate need them all.
+            detector: Detector::new(velofcn_detector::DetectConfig {
+                min_confidence: 0.0,
+                ..cfg.detect
+            })?,
             fcn,
             projector,
             ctx,
@@ -140,6 +148,7 @@ impl Runner {
                 .filter(|o| matches!(o.kind, ObjectType::Van | ObjectType::Truck))
                 .map(|o| &o.bbox)
                 .collect();
+            out.cars += cars.len();
             let mut taken = vec![false; cars.len()];
             // Detections come ordered by score, highest first.
             for d in dets {
@@ -258,6 +267,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         tuning.on_vans
     );
     print_bins(&tune_bins);
+    let mut gated: Vec<(f32, bool)> = (tuning.samples.iter())
+        .map(|s| (table.confidence(s.0, 0.0), s.2))
+        .collect();
+    if let Some(g) = f1_gate(&mut gated, tuning.cars) {
+        println!(
+            "min_confidence = {:.4}  # [detect]: the F1-best gate on seed {}: keeps {} of {n} detections, \
+             precision {:.3}, recall {:.3} of the scenes' {} cars, F1 {:.3}",
+            g.min_confidence, args.seed, g.kept, g.precision, g.recall, tuning.cars, g.f1
+        );
+    }
     let mut series = vec![(format!("seed {} (tuning)", args.seed), tune_bins, tune_ece)];
     if let Some(seed) = args.check_seed {
         let check = runner.run(seed, args.check_frames, args.bev_iou)?;

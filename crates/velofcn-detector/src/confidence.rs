@@ -113,21 +113,21 @@ pub enum TableError {
 }
 
 /// The shipped table (`config/pipeline.toml`'s `[detect.confidence]`, for [`crate::DetectConfig::pipeline`]): fitted
-/// by `velofcn calibrate --seed 11 --frames 300` (the tuning frames; 2920 detections of the shipped model, 32% of
+/// by `velofcn calibrate --seed 11 --frames 300` (the tuning frames; 2430 detections of the shipped model, 40% of
 /// them true cars at BEV IoU 0.7), for that `[detect]` and `models/velofcn-sim.safetensors`.
 const PIPELINE_KNOTS: [(f64, f64); 12] = [
-    (0.1580, 0.0061),
-    (1.0832, 0.0224),
-    (2.1008, 0.0633),
-    (3.1981, 0.0837),
-    (4.5234, 0.1163),
-    (6.0811, 0.2306),
-    (7.9760, 0.3204),
-    (10.7349, 0.3816),
-    (15.6946, 0.4551),
-    (24.4746, 0.5694),
-    (43.5211, 0.7245),
-    (85.0571, 0.9304),
+    (0.1350, 0.0319),
+    (1.3462, 0.0515),
+    (2.5953, 0.1299),
+    (4.0587, 0.1985),
+    (5.5485, 0.2868),
+    (7.2643, 0.3407),
+    (9.6968, 0.3897),
+    (13.6404, 0.4142),
+    (19.7352, 0.5123),
+    (29.6096, 0.6495),
+    (48.2627, 0.8309),
+    (90.4423, 0.9419),
 ];
 
 impl ConfidenceConfig {
@@ -342,6 +342,53 @@ impl ConfidenceConfig {
         table.dedup_by(|next, prev| next.0 <= prev.0);
         Self::new(bev_iou, &table).map_err(|_| TableError::Knots(table.len()))
     }
+}
+
+/// The confidence gate that maximises F1 on matched detections ([`f1_gate`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct F1Gate {
+    /// Keep detections whose confidence is at least this (`[detect] min_confidence`).
+    pub min_confidence: f32,
+    /// Detections kept.
+    pub kept: usize,
+    /// True ones among them.
+    pub true_kept: usize,
+    /// `true_kept / kept`.
+    pub precision: f64,
+    /// `true_kept / cars`.
+    pub recall: f64,
+    /// `2 precision recall / (precision + recall)`.
+    pub f1: f64,
+}
+
+/// The gate on confidence that maximises `F1 = 2 TP / (kept + cars)` over `(confidence, true)` samples, with
+/// `cars` ground-truth cars in all. Keeping every detection at or above a threshold, it tries each sample's
+/// confidence as the threshold (ties go together) and returns the best, the lowest threshold on a tie; `None`
+/// without a true sample. Sorts `samples`, highest confidence first.
+pub fn f1_gate(samples: &mut [(f32, bool)], cars: usize) -> Option<F1Gate> {
+    samples.sort_by(|a, b| b.0.total_cmp(&a.0));
+    let mut best: Option<F1Gate> = None;
+    let mut tp = 0usize;
+    for (k, &(c, hit)) in samples.iter().enumerate() {
+        tp += usize::from(hit);
+        // A threshold keeps every sample tied with it: score the end of each run of equal confidences.
+        if samples.get(k + 1).is_some_and(|n| n.0 == c) {
+            continue;
+        }
+        let kept = k + 1;
+        let f1 = 2.0 * tp as f64 / (kept + cars.max(tp)) as f64;
+        if tp > 0 && best.is_none_or(|b| f1 >= b.f1) {
+            best = Some(F1Gate {
+                min_confidence: c,
+                kept,
+                true_kept: tp,
+                precision: tp as f64 / kept as f64,
+                recall: tp as f64 / cars.max(tp) as f64,
+                f1,
+            });
+        }
+    }
+    best
 }
 
 #[cfg(test)]

@@ -65,6 +65,10 @@ pub struct DetectConfig {
     /// Not in the paper; none by default (the confidence is then the pick's vehicle probability). The calibration
     /// of the score into a confidence in [0, 1] (the `[detect.confidence]` table; see [`ConfidenceConfig`]).
     pub confidence: ConfidenceConfig,
+    /// Not in the paper; 0 (keep all) by default. Detections whose calibrated confidence
+    /// ([`crate::Detection::confidence`]) is below this are dropped, and counted in `DetectStats::unconfident`.
+    /// In [0, 1]. `velofcn calibrate` prints the value that maximises F1 on its simulated tuning frames.
+    pub min_confidence: f32,
 }
 
 /// A bound on the size of a vehicle box. Not in the paper: after the point fit, a box on a wall or a hedge takes
@@ -137,6 +141,7 @@ impl Default for DetectConfig {
             size_gate: SizeGate::default(),
             rank: RankConfig::default(),
             confidence: ConfidenceConfig::default(),
+            min_confidence: 0.0,
         }
     }
 }
@@ -144,8 +149,8 @@ impl Default for DetectConfig {
 impl DetectConfig {
     /// The pipeline's detection stage, as `config/pipeline.toml`'s `[detect]` sets it (a test checks the two
     /// agree): the paper's NMS plus the centre suppression (3 m), the point fit with `min_span` 0.6, the size
-    /// gate and the purity ranking without overlaps, and the shipped confidence table
-    /// ([`ConfidenceConfig::pipeline`]). Not in the paper; training's validation runs it.
+    /// gate and the purity ranking without overlaps, the shipped confidence table ([`ConfidenceConfig::pipeline`])
+    /// and its F1-best gate (`min_confidence`). Not in the paper; training's validation runs it.
     pub fn pipeline() -> Self {
         Self {
             centre_reach: 3.0,
@@ -165,6 +170,7 @@ impl DetectConfig {
                 max_bev_iou: 0.0,
             },
             confidence: ConfidenceConfig::pipeline(),
+            min_confidence: 0.1742,
             ..Self::default()
         }
     }
@@ -178,6 +184,12 @@ impl DetectConfig {
     pub fn validate(&self) -> Result<()> {
         if !self.objectness_threshold.is_finite() {
             return Err(invalid("objectness_threshold", "must be finite"));
+        }
+        if !(0.0..=1.0).contains(&self.min_confidence) {
+            return Err(invalid(
+                "min_confidence",
+                format!("must be in [0, 1], got {}", self.min_confidence),
+            ));
         }
         if !(self.delta.is_finite() && (1.0e-3..=1.0e3).contains(&self.delta)) {
             return Err(invalid(

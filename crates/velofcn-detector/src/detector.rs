@@ -168,6 +168,12 @@ impl Detector {
                 .for_each(|d| d.heading_confidence = 0.5);
         }
         self.calibrate();
+        let gate = self.config.min_confidence;
+        if gate > 0.0 {
+            let before = self.detections.len();
+            self.detections.retain(|d| d.confidence >= gate);
+            self.stats.unconfident = before - self.detections.len();
+        }
         self.stats.detections = self.detections.len();
         Ok(&self.detections)
     }

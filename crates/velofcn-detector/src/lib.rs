@@ -49,7 +49,7 @@ mod score_order;
 mod tracker;
 mod types;
 
-pub use confidence::{ConfidenceConfig, MAX_KNOTS, TableError};
+pub use confidence::{ConfidenceConfig, F1Gate, MAX_KNOTS, TableError, f1_gate};
 pub use config::{DetectConfig, Refine, SizeGate};
 pub use detector::Detector;
 pub use error::{DetectError, Result};

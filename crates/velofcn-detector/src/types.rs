@@ -102,4 +102,6 @@ pub struct DetectStats {
     /// Detections dropped because their box overlaps a higher-scored one (`rank.max_bev_iou`); not in
     /// `detections`.
     pub overlapping: usize,
+    /// Detections dropped because their calibrated confidence is below `min_confidence`; not in `detections`.
+    pub unconfident: usize,
 }

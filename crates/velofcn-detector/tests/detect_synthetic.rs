@@ -155,3 +155,54 @@ fn the_threshold_and_min_score_are_honoured() {
         assert!(d.score >= 5.0 && d.num_points >= 1);
     }
 }
+
+/// `min_confidence` drops exactly the detections whose calibrated confidence is below it, counts them as
+/// `unconfident`, and leaves the others as they were.
+#[test]
+fn the_confidence_gate_drops_and_counts_the_unconfident_detections() {
+    let (_, m) = scene(3, 8);
+    // Confidence rises with ln(score): 0 at 1 candidate, 1 at 1000.
+    let table = velofcn_detector::ConfidenceConfig::new(0.7, &[(1.0, 0.0), (1000.0, 1.0)]).unwrap();
+    let open = DetectConfig {
+        confidence: table,
+        ..Default::default()
+    };
+    let mut det = Detector::new(open).unwrap();
+    let all = det
+        .detect(m.map.view(), &m.objectness, &m.boxes)
+        .unwrap()
+        .to_vec();
+    assert!(all.len() >= 4, "{} detections", all.len());
+    let mut conf: Vec<f32> = all.iter().map(|d| d.confidence).collect();
+    conf.sort_by(f32::total_cmp);
+    let gate = conf[conf.len() / 2];
+    let mut gated = Detector::new(DetectConfig {
+        min_confidence: gate,
+        ..open
+    })
+    .unwrap();
+    let kept = gated
+        .detect(m.map.view(), &m.objectness, &m.boxes)
+        .unwrap()
+        .to_vec();
+    let want: Vec<_> = all
+        .iter()
+        .filter(|d| d.confidence >= gate)
+        .copied()
+        .collect();
+    assert_eq!(kept, want);
+    assert!(kept.len() < all.len());
+    assert_eq!(gated.stats().unconfident, all.len() - kept.len());
+    assert_eq!(gated.stats().detections, kept.len());
+    assert_eq!(det.stats().unconfident, 0);
+    for bad in [-0.1, 1.5, f32::NAN] {
+        let e = Detector::new(DetectConfig {
+            min_confidence: bad,
+            ..open
+        });
+        assert!(
+            e.is_err_and(|e| e.to_string().contains("min_confidence")),
+            "{bad}"
+        );
+    }
+}

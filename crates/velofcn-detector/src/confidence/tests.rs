@@ -138,6 +138,37 @@ fn toml_round_trips_and_unequal_or_long_tables_fail() {
 fn the_shipped_table_is_valid_and_monotone() {
     let t = ConfidenceConfig::pipeline();
     assert!(t.validate().is_ok() && t.is_calibrated() && t.bev_iou() == 0.7);
+    // The weakest detections are almost never cars, the strongest almost always (seed 11: 5% and 94%).
     let (lo, hi) = (t.confidence(0.04, 0.0), t.confidence(155.0, 0.0));
-    assert!(lo < 0.01 && hi > 0.9, "{lo} {hi}");
+    assert!(lo < 0.05 && hi > 0.9, "{lo} {hi}");
+}
+
+/// Hand-computed: 4 cars; confidences 0.9 (true), 0.8 (false), 0.7 (true), 0.4 (true), 0.2 (false).
+/// Keeping down to 0.9: F1 = 2/5; 0.8: 2/6; 0.7: 4/7; 0.4: 6/8 (best); 0.2: 6/9.
+#[test]
+fn the_f1_gate_is_the_threshold_with_the_best_f1() {
+    let mut s = [
+        (0.2, false),
+        (0.9, true),
+        (0.4, true),
+        (0.8, false),
+        (0.7, true),
+    ];
+    let g = f1_gate(&mut s, 4).unwrap();
+    assert_eq!(g.min_confidence, 0.4);
+    assert_eq!((g.kept, g.true_kept), (4, 3));
+    assert!((g.f1 - 0.75).abs() < 1e-12, "{g:?}");
+    assert!((g.precision - 0.75).abs() < 1e-12 && (g.recall - 0.75).abs() < 1e-12);
+    assert_eq!(s[0], (0.9, true), "sorted, highest first");
+}
+
+/// Ties go together: a threshold cannot split equal confidences. No true sample: no gate.
+#[test]
+fn the_f1_gate_keeps_ties_together_and_needs_a_true_sample() {
+    // 1 car. Threshold 0.9 keeps (0.9 true, 0.9 false): F1 = 2/3; 0.5 keeps all three: 2/4.
+    let mut s = [(0.9, true), (0.5, false), (0.9, false)];
+    let g = f1_gate(&mut s, 1).unwrap();
+    assert_eq!((g.min_confidence, g.kept), (0.9, 2));
+    assert!(f1_gate(&mut [(0.3, false)], 2).is_none());
+    assert!(f1_gate(&mut [], 2).is_none());
 }
