@@ -254,9 +254,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let rate = fit.iter().filter(|s| s.1).count() as f64 / n.max(1) as f64;
     let table = ConfidenceConfig::fit(&mut fit, args.knots, args.bev_iou)
         .with_context(|| format!("fitting on {n} detections of seed {}", args.seed))?;
-    let apply =
-        |o: &Outcomes| reliability(o.samples.iter().map(|s| (table.confidence(s.0, 0.0), s.2)));
-    let (tune_bins, tune_ece) = apply(&tuning);
+    // (confidence under the new table, true car) per detection.
+    let calibrated = |o: &Outcomes| -> Vec<(f32, bool)> {
+        (o.samples.iter())
+            .map(|s| (table.confidence(s.0, 0.0), s.2))
+            .collect()
+    };
+    let mut tuned = calibrated(&tuning);
+    let (tune_bins, tune_ece) = reliability(tuned.iter().copied());
     let (_, before_ece) = reliability(tuning.samples.iter().map(|s| (s.1, s.2)));
     println!("{}", table_text(&table, &args, n, rate));
     println!(
@@ -267,10 +272,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         tuning.on_vans
     );
     print_bins(&tune_bins);
-    let mut gated: Vec<(f32, bool)> = (tuning.samples.iter())
-        .map(|s| (table.confidence(s.0, 0.0), s.2))
-        .collect();
-    if let Some(g) = f1_gate(&mut gated, tuning.cars) {
+    if let Some(g) = f1_gate(&mut tuned, tuning.cars) {
         println!(
             "min_confidence = {:.4}  # [detect]: the F1-best gate on seed {}: keeps {} of {n} detections, \
              precision {:.3}, recall {:.3} of the scenes' {} cars, F1 {:.3}",
@@ -280,7 +282,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut series = vec![(format!("seed {} (tuning)", args.seed), tune_bins, tune_ece)];
     if let Some(seed) = args.check_seed {
         let check = runner.run(seed, args.check_frames, args.bev_iou)?;
-        let (bins, ece) = apply(&check);
+        let (bins, ece) = reliability(calibrated(&check).into_iter());
         let hits = check.samples.iter().filter(|s| s.2).count();
         println!(
             "seed {seed} (check, not fitted on): {} detections, {hits} true; ECE {ece:.4}",

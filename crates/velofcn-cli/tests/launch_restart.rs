@@ -11,34 +11,9 @@ use std::time::{Duration, Instant};
 
 use velofcn_trace::process::{SIGINT, SIGKILL, signal};
 
-/// The folder of the `velofcn` binary, where `launch` finds the stages; builds them if missing.
-fn bin_dir() -> PathBuf {
-    let dir = Path::new(env!("CARGO_BIN_EXE_velofcn"))
-        .parent()
-        .unwrap()
-        .to_path_buf();
-    let stages = ["velofcn-ingest", "velofcn-infer", "velofcn-detect"];
-    if !stages.iter().all(|s| dir.join(s).exists()) {
-        let status = Command::new(env!("CARGO"))
-            .current_dir(repo())
-            .args([
-                "build",
-                "-p",
-                "velofcn-svc-ingest",
-                "-p",
-                "velofcn-svc-infer",
-            ])
-            .args(["-p", "velofcn-svc-detect"])
-            .status()
-            .unwrap();
-        assert!(status.success(), "building the stages failed");
-    }
-    dir
-}
-
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
+#[path = "support/stages.rs"]
+mod stages;
+use stages::{bin_dir, repo};
 
 fn temp_dir(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("velofcn-restart-{name}-{}", std::process::id()));

@@ -4,7 +4,7 @@
 
 use std::collections::HashMap;
 use std::io::{BufRead, BufReader};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
@@ -17,34 +17,9 @@ use velofcn_ipc::{Bus, ObjectSubscriber, TopicQos, Waiter};
 use velofcn_msgs::{Detection, Detections, topics};
 use velofcn_trace::process::{SIGINT, signal};
 
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-/// The folder of the `velofcn` binary, where `demo` finds the stages; builds them if missing.
-fn bin_dir() -> PathBuf {
-    let dir = Path::new(env!("CARGO_BIN_EXE_velofcn"))
-        .parent()
-        .unwrap()
-        .to_path_buf();
-    let stages = ["velofcn-ingest", "velofcn-infer", "velofcn-detect"];
-    if !stages.iter().all(|s| dir.join(s).exists()) {
-        let status = Command::new(env!("CARGO"))
-            .current_dir(repo())
-            .args([
-                "build",
-                "-p",
-                "velofcn-svc-ingest",
-                "-p",
-                "velofcn-svc-infer",
-            ])
-            .args(["-p", "velofcn-svc-detect"])
-            .status()
-            .unwrap();
-        assert!(status.success(), "building the stages failed");
-    }
-    dir
-}
+#[path = "support/stages.rs"]
+mod stages;
+use stages::{bin_dir, repo};
 
 fn temp_dir(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("velofcn-record-{name}-{}", std::process::id()));

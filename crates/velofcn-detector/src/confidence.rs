@@ -133,16 +133,7 @@ const PIPELINE_KNOTS: [(f64, f64); 12] = [
 impl ConfidenceConfig {
     /// The shipped table, the pipeline's (see `config/pipeline.toml`).
     pub fn pipeline() -> Self {
-        let mut c = Self {
-            n_score: PIPELINE_KNOTS.len() as u8,
-            n_confidence: PIPELINE_KNOTS.len() as u8,
-            ..Self::default()
-        };
-        for (k, &(s, p)) in PIPELINE_KNOTS.iter().enumerate() {
-            c.score[k] = s;
-            c.confidence[k] = p;
-        }
-        c
+        Self::from_knots(default_iou(), &PIPELINE_KNOTS)
     }
 
     /// A table from its knots, checked by [`ConfidenceConfig::validate`].
@@ -153,6 +144,13 @@ impl ConfidenceConfig {
                 format!("at most {MAX_KNOTS} knots, got {}", knots.len()),
             ));
         }
+        let c = Self::from_knots(bev_iou, knots);
+        c.validate()?;
+        Ok(c)
+    }
+
+    /// The table of `knots` (at most [`MAX_KNOTS`]), unchecked.
+    fn from_knots(bev_iou: f64, knots: &[(f64, f64)]) -> Self {
         let mut c = Self {
             bev_iou,
             n_score: knots.len() as u8,
@@ -163,8 +161,7 @@ impl ConfidenceConfig {
             c.score[k] = s;
             c.confidence[k] = p;
         }
-        c.validate()?;
-        Ok(c)
+        c
     }
 
     /// The BEV IoU with a ground-truth car that a true detection reaches (the table's meaning).
