@@ -49,15 +49,19 @@ impl BodyStyle {
         BodyStyle::Sedan
     }
 
-    /// Length, width and height ranges, metres.
+    /// Length, width and height ranges, metres, as KITTI labels them. KITTI's car boxes are tighter than
+    /// catalogue sizes: their mean is about 3.9 x 1.6 x 1.56 m (the car anchor of the published KITTI detectors,
+    /// VoxelNet, SECOND and PointPillars), where a catalogue's mix of these styles averages about 4.3 x 1.77 m.
+    /// The ranges are catalogue ones scaled by 0.9 in length and 0.915 in width, for a mean over
+    /// [`BodyStyle::WEIGHTED`] of about 3.9 x 1.62 x 1.54 m.
     pub fn size_ranges(self) -> [[f64; 2]; 3] {
         match self {
-            BodyStyle::City => [[3.45, 3.8], [1.6, 1.72], [1.45, 1.6]],
-            BodyStyle::Hatchback => [[3.75, 4.3], [1.64, 1.8], [1.42, 1.55]],
-            BodyStyle::Sedan => [[4.25, 4.95], [1.68, 1.88], [1.4, 1.5]],
-            BodyStyle::Wagon => [[4.4, 5.0], [1.72, 1.88], [1.44, 1.55]],
-            BodyStyle::Suv => [[4.2, 4.85], [1.78, 2.0], [1.62, 1.9]],
-            BodyStyle::Minivan => [[4.3, 5.2], [1.75, 1.95], [1.6, 1.85]],
+            BodyStyle::City => [[3.1, 3.42], [1.46, 1.57], [1.45, 1.6]],
+            BodyStyle::Hatchback => [[3.38, 3.87], [1.5, 1.65], [1.42, 1.55]],
+            BodyStyle::Sedan => [[3.83, 4.46], [1.54, 1.72], [1.4, 1.5]],
+            BodyStyle::Wagon => [[3.96, 4.5], [1.57, 1.72], [1.44, 1.55]],
+            BodyStyle::Suv => [[3.78, 4.37], [1.63, 1.83], [1.62, 1.9]],
+            BodyStyle::Minivan => [[3.87, 4.68], [1.6, 1.78], [1.6, 1.85]],
         }
     }
 
@@ -235,14 +239,16 @@ mod tests {
     fn every_style_fits_its_ranges_and_the_label_box_is_tight() {
         let mut rng = ChaCha8Rng::seed_from_u64(11);
         for (style, _) in BodyStyle::WEIGHTED {
+            let ranges = style.size_ranges();
             for _ in 0..50 {
                 let m = car_of(style, &mut rng);
                 let [l, w, h] = m.size;
-                assert!(
-                    (3.4..=5.2).contains(&l) && (1.6..=2.0).contains(&w),
-                    "{style:?}"
-                );
-                assert!((1.4..=1.9).contains(&h), "{style:?} h {h}");
+                for (k, v) in [l, w, h].into_iter().enumerate() {
+                    assert!(
+                        (ranges[k][0]..=ranges[k][1]).contains(&v),
+                        "{style:?} axis {k}: {v}"
+                    );
+                }
                 let e = extent(&m);
                 for (k, size) in [l, w, h].into_iter().enumerate() {
                     let (lo, hi) = if k == 2 {
@@ -291,5 +297,21 @@ mod tests {
             .filter(|_| BodyStyle::draw(&mut rng) == BodyStyle::Hatchback)
             .count();
         assert!((hatch as f64 / n as f64 - 0.3).abs() < 0.03, "{hatch}");
+    }
+
+    #[test]
+    fn cars_average_kittis_label_size() {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let n = 4000;
+        let mut sum = [0.0; 3];
+        for _ in 0..n {
+            let m = car(&mut rng);
+            for (s, v) in sum.iter_mut().zip(m.size) {
+                *s += v / n as f64;
+            }
+        }
+        assert!((sum[0] - 3.9).abs() < 0.05, "length {}", sum[0]);
+        assert!((sum[1] - 1.62).abs() < 0.03, "width {}", sum[1]);
+        assert!((sum[2] - 1.54).abs() < 0.03, "height {}", sum[2]);
     }
 }

@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::lasers::{HDL64E_S2_LASERS, LaserGeometry, ideal_lasers};
+use crate::lasers::{HDL64E_KITTI_LASERS, LaserGeometry, ideal_lasers};
 use crate::shape::{Shape, vertical_hit};
 
 /// Per-laser elevations of a real HDL-64E S2 unit, degrees, ascending (from the sensor facts sheet).
@@ -51,8 +51,8 @@ pub struct SensorConfig {
     /// empty band at the bottom of the point map). `None`: nothing blocks.
     pub ego_body: Option<EgoBody>,
     /// Per-laser geometry: each laser's azimuth and elevation corrections, the offset of its origin and its
-    /// distance bias ([`crate::lasers`]). The default is a real HDL-64E S2's ([`HDL64E_S2_LASERS`]), with
-    /// `elevations_deg` their elevations, ascending; the two must agree. `None` or an empty list (`lasers = []`
+    /// distance bias ([`crate::lasers`]). The default is a real HDL-64E's with KITTI's elevations
+    /// ([`HDL64E_KITTI_LASERS`]), with `elevations_deg` their elevations, ascending; the two must agree. `None` or an empty list (`lasers = []`
     /// in a file): an ideal sensor, one laser at each of `elevations_deg`, all from the origin
     /// ([`SensorConfig::ideal`]).
     pub lasers: Option<Vec<LaserGeometry>>,
@@ -72,10 +72,8 @@ pub struct EgoBody {
 impl EgoBody {
     /// KITTI's car under its HDL-64E, fitted to the lowest laser seen in 33 real scans (13 training, 20 testing):
     /// about -20.1 degrees straight ahead (the hood ends 2.0 m ahead, 0.75 m below the sensor), -17.7 degrees
-    /// behind (the trunk ends 2.3 m behind) and none blocked to the sides (the body is 1.8 m wide). With the
-    /// calibrated lasers, whose origins sit 0.11-0.21 m above the sensor origin, the lowest return ahead is
-    /// about -21.4 degrees; raising the hood by 0.11 m would bring it to -20.1 there but deepens the shadow over
-    /// the other columns (`velofcn realism`: 5.2 rows from the real one instead of 2.9), so the fit is kept.
+    /// behind (the trunk ends 2.3 m behind) and none blocked to the sides (the body is 1.8 m wide). The default
+    /// lasers cast from the sensor origin, as the fit assumed.
     pub const KITTI: EgoBody = EgoBody {
         min: [-2.3, -0.9, -1.5],
         max: [2.04, 0.9, -0.75],
@@ -133,15 +131,15 @@ impl Default for SensorConfig {
             detect_range: 210.0,
             signal_noise: 0.35,
             ego_body: Some(EgoBody::KITTI),
-            lasers: Some(HDL64E_S2_LASERS.to_vec()),
-            elevations_deg: s2_elevations(),
+            lasers: Some(HDL64E_KITTI_LASERS.to_vec()),
+            elevations_deg: elevations_of(&HDL64E_KITTI_LASERS),
         }
     }
 }
 
-/// The elevations of [`HDL64E_S2_LASERS`], degrees, ascending.
-fn s2_elevations() -> Vec<f64> {
-    let mut e: Vec<f64> = HDL64E_S2_LASERS.iter().map(|l| l.vert_deg).collect();
+/// The elevations of `lasers`, degrees, ascending.
+pub fn elevations_of(lasers: &[LaserGeometry]) -> Vec<f64> {
+    let mut e: Vec<f64> = lasers.iter().map(|l| l.vert_deg).collect();
     e.sort_by(f64::total_cmp);
     e
 }

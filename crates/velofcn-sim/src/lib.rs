@@ -25,6 +25,7 @@
 #![warn(missing_docs)]
 
 mod bodies;
+mod calibrations;
 pub mod config;
 mod error;
 pub mod ground;

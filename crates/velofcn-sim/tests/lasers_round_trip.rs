@@ -1,6 +1,7 @@
-//! The calibrated HDL-64E S2 of the simulator against velofcn-velodyne's decoder: a simulated turn becomes
+//! The calibrated HDL-64E lasers of the simulator against velofcn-velodyne's decoder: a simulated turn becomes
 //! real-format packets (encoder azimuth, laser id and raw distance per return) and decodes, with the same
-//! ros-drivers calibration file, to the simulator's own points. This checks each laser's ray origin, azimuth and
+//! ros-drivers calibration (the S2.1's file, and for the default KITTI table `64e_utexas.yaml` with the S2.1's
+//! origin offsets), to the simulator's own points. This checks each laser's ray origin, azimuth and
 //! elevation, and its distance bias, against the calibration.
 
 use rand::SeedableRng;
@@ -9,7 +10,9 @@ use std::collections::HashMap;
 use std::f64::consts::{PI, TAU};
 use std::path::Path;
 use velofcn_sim::ground::{Ground, Road};
-use velofcn_sim::lasers::{HDL64E_S2_LASERS, encoder_to_azimuth};
+use velofcn_sim::lasers::{
+    HDL64E_KITTI_LASERS, HDL64E_S2_LASERS, LaserGeometry, encoder_to_azimuth,
+};
 use velofcn_sim::raycast::RayReturn;
 use velofcn_sim::scene::{NO_OWNER, Primitive};
 use velofcn_sim::shape::{Material, Shape, vertical_hit};
@@ -17,11 +20,13 @@ use velofcn_sim::{Caster, Scene, SensorConfig, SimConfig, Simulator};
 use velofcn_velodyne::encode::{Firing, encode_firings};
 use velofcn_velodyne::{Calibration, Decoder, DecoderConfig, Point};
 
-const FIXTURE: &str = "../velofcn-velodyne/fixtures/calibration/rosdrivers_64e_s2.1-sztaki.yaml";
+const FIXTURES: &str = "../velofcn-velodyne/fixtures/calibration";
 
-/// The fixture, without its two-point distance correction (which the simulator does not model).
-fn calibration() -> Calibration {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(FIXTURE);
+/// A fixture, without its two-point distance correction (which the simulator does not model).
+fn fixture(name: &str) -> Calibration {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join(FIXTURES)
+        .join(name);
     let mut calib = Calibration::load(&path).unwrap();
     for l in &mut calib.lasers {
         l.two_pt_correction_available = false;
@@ -29,10 +34,32 @@ fn calibration() -> Calibration {
     calib
 }
 
-/// One turn of the calibrated sensor over frame `index`'s street, with where each point came from.
-fn cast_turn(index: u64) -> (Caster, Vec<[f32; 4]>, Vec<RayReturn>) {
+/// The S2.1's file.
+fn s2_calibration() -> Calibration {
+    fixture("rosdrivers_64e_s2.1-sztaki.yaml")
+}
+
+/// KITTI's sensor as `velofcn_sim::lasers` builds it: `64e_utexas.yaml` with the S2.1's origin offsets by laser id.
+fn kitti_calibration() -> Calibration {
+    let s2 = s2_calibration();
+    let mut calib = fixture("rosdrivers_64e_utexas.yaml");
+    for (l, o) in calib.lasers.iter_mut().zip(&s2.lasers) {
+        assert_eq!(l.laser_id, o.laser_id);
+        l.vert_offset_correction = o.vert_offset_correction;
+        l.horiz_offset_correction = o.horiz_offset_correction;
+    }
+    calib
+}
+
+/// One turn of a sensor with `lasers` over frame `index`'s street, with where each point came from.
+fn cast_turn(lasers: &[LaserGeometry], index: u64) -> (Caster, Vec<[f32; 4]>, Vec<RayReturn>) {
+    let sensor = SensorConfig {
+        lasers: Some(lasers.to_vec()),
+        elevations_deg: velofcn_sim::config::elevations_of(lasers),
+        ..SensorConfig::default()
+    };
     let cfg = SimConfig {
-        sensor: SensorConfig::default(),
+        sensor,
         ..SimConfig::default()
     };
     let sim = Simulator::new(cfg.clone(), 21).unwrap();
@@ -51,10 +78,22 @@ fn cast_turn(index: u64) -> (Caster, Vec<[f32; 4]>, Vec<RayReturn>) {
 }
 
 #[test]
-fn the_table_is_the_fixture() {
-    let calib = calibration();
+fn the_tables_are_the_fixtures() {
+    for (table, calib) in [
+        (&HDL64E_S2_LASERS, s2_calibration()),
+        (&HDL64E_KITTI_LASERS, kitti_calibration()),
+    ] {
+        check_table(table, &calib);
+    }
+    assert_eq!(
+        SensorConfig::default().lasers.as_deref(),
+        Some(&HDL64E_KITTI_LASERS[..])
+    );
+}
+
+fn check_table(table: &[LaserGeometry], calib: &Calibration) {
     assert_eq!(calib.lasers.len(), 64);
-    for (g, l) in HDL64E_S2_LASERS.iter().zip(&calib.lasers) {
+    for (g, l) in table.iter().zip(&calib.lasers) {
         assert_eq!(usize::from(g.id), l.laser_id);
         assert!((g.rot_deg.to_radians() - l.rot_correction).abs() < 1e-12);
         assert!((g.vert_deg.to_radians() - l.vert_correction).abs() < 1e-12);
@@ -70,8 +109,13 @@ fn the_table_is_the_fixture() {
 /// azimuths are whole 0.01-degree units, so the azimuth adds no error.
 #[test]
 fn calibrated_rays_round_trip_through_the_velodyne_decoder() {
-    let calib = calibration();
-    let (caster, points, trace) = cast_turn(4);
+    round_trip(&HDL64E_S2_LASERS, &s2_calibration());
+    round_trip(&HDL64E_KITTI_LASERS, &kitti_calibration());
+}
+
+fn round_trip(lasers: &[LaserGeometry], calib: &Calibration) {
+    let calib = calib.clone();
+    let (caster, points, trace) = cast_turn(lasers, 4);
     assert_eq!(points.len(), trace.len());
     assert!(points.len() > 50_000, "{}", points.len());
     // Firings in firing order: one per column, columns from the last down to 0.
@@ -130,9 +174,9 @@ fn calibrated_rays_round_trip_through_the_velodyne_decoder() {
 /// correction are seen at their own azimuths, and each row's origin sits 10-21 cm above the sensor origin.
 #[test]
 fn calibrated_points_lie_on_their_own_rays() {
-    let (caster, points, trace) = cast_turn(5);
+    let (caster, points, trace) = cast_turn(&HDL64E_KITTI_LASERS, 5);
     let n = SensorConfig::default().firings_per_turn;
-    let mut by_id = HDL64E_S2_LASERS;
+    let mut by_id = HDL64E_KITTI_LASERS;
     by_id.sort_by_key(|l| l.id);
     for (p, r) in points.iter().zip(&trace).step_by(97) {
         let g = by_id[usize::from(r.laser)];
