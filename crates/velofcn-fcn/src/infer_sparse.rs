@@ -85,7 +85,7 @@ impl SparseInferenceContext {
     /// A cell `k` is a candidate when `valid[k] != 0` (the point map's mask plane) and its vehicle probability
     /// is above both the background's and `threshold`, the detector's rule (`DetectConfig::objectness_threshold`).
     ///
-    /// `par` is the trunk's parallelism; the sparse head runs on the calling thread.
+    /// `par` is the parallelism of the trunk and of the sparse head ([`crate::sparse`]'s two workers).
     ///
     /// Errors: the input, `valid` or an output has the wrong length, or `fcn` has another config than the
     /// context (nothing is written then).
@@ -147,7 +147,7 @@ impl SparseInferenceContext {
             &lo[LayerId::Conv2.index()][..],
             &lo[LayerId::Deconv4.index()][..],
         ];
-        self.d5b.run(&srcs5, b5, true, d5b_out);
+        self.d5b.run(&srcs5, b5, true, d5b_out, par);
         let t1 = std::time::Instant::now();
         // deconv6b at the candidates, from concat(conv1, deconv5b).
         boxes_out.fill(f32::NAN);
@@ -156,7 +156,7 @@ impl SparseInferenceContext {
             &acts[LayerId::Conv1.index()][..],
             &acts[LayerId::Deconv5b.index()][..],
         ];
-        self.d6b.run(&srcs6, b6, false, boxes_out);
+        self.d6b.run(&srcs6, b6, false, boxes_out, par);
         if self.fwd.config.has_heading() {
             let (front, back) = boxes_out[BOX_CHANNELS * n..].split_at_mut(n);
             for &k in &self.cand {

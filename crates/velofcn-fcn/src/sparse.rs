@@ -7,7 +7,8 @@
 //! matrix (`[cells read + 1, cin]`, row 0 all zeros for reads outside the map). Per phase the weights are packed as
 //! one `[taps*cin, cout]` matrix; per chunk of [`CHUNK`] output cells, each cell's row of `[CHUNK, taps*cin]` is
 //! its taps' compact rows copied end to end, and one GEMM gives the chunk's outputs, which are scattered into the
-//! layer's dense `[cout, ho, wo]` buffer. Cells not in the list are not written.
+//! layer's dense `[cout, ho, wo]` buffer. Cells not in the list are not written. With two threads the chunks
+//! alternate between two workers, each with its own gather and output buffers.
 //!
 //! The cost is `cells * cout * taps * cin` multiply-adds, against `ho * wo * cout * taps * cin` for the dense
 //! layer. Every buffer is allocated in [`SparseDeconv::new`]; [`SparseDeconv::run`] allocates nothing.
@@ -15,6 +16,7 @@
 use crate::config::LayerShape;
 use crate::gemm::{gemm, rm, rm_mut};
 use crate::simd::act;
+use crate::subpixel::OutPtr;
 use faer::Par;
 
 /// Cells per gather and GEMM.
@@ -63,14 +65,22 @@ pub(crate) struct SparseDeconv {
     phases: Vec<Phase>,
     /// Packed weights, phase after phase.
     wp: Vec<f32>,
-    /// Per phase, the output cells (`oy * wo + ox`) of the current run.
+    /// Per phase, the output cells (`oy * wo + ox`) of the current run, each once.
     cells: Vec<Vec<u32>>,
+    /// Per output cell, whether it is in `cells`.
+    pushed: Vec<bool>,
     /// Per input cell, its row in `compact` (or [`UNSET`]); `read` lists the cells that have one.
     slot: Vec<u32>,
     read: Vec<u32>,
     /// `[1 + cells read, cin]`: row 0 zeros, then each read input cell's channels.
     compact: Vec<f32>,
-    /// A chunk's inputs `[CHUNK, taps*cin]` and outputs `[CHUNK, cout]`.
+    /// Each worker's buffers.
+    scratch: [Scratch; 2],
+}
+
+/// One worker's buffers: a chunk's inputs `[CHUNK, taps*cin]` and outputs `[CHUNK, cout]`.
+#[derive(Clone, Debug, Default)]
+struct Scratch {
     x: Vec<f32>,
     y: Vec<f32>,
 }
@@ -114,11 +124,14 @@ impl SparseDeconv {
             cells: (0..sh * sw)
                 .map(|_| Vec::with_capacity(per_phase))
                 .collect(),
+            pushed: vec![false; hw_out],
             slot: vec![UNSET; s.hi * s.wi],
             read: Vec::with_capacity(s.hi * s.wi),
             compact: vec![0.0; (1 + s.hi * s.wi) * s.cin],
-            x: vec![0.0; max_taps * s.cin * CHUNK],
-            y: vec![0.0; s.cout() * CHUNK],
+            scratch: std::array::from_fn(|_| Scratch {
+                x: vec![0.0; max_taps * s.cin * CHUNK],
+                y: vec![0.0; s.cout() * CHUNK],
+            }),
         }
     }
 
@@ -141,12 +154,18 @@ impl SparseDeconv {
     /// Forgets the cells of the previous run.
     pub fn clear(&mut self) {
         for c in &mut self.cells {
+            for &k in c.iter() {
+                self.pushed[k as usize] = false;
+            }
             c.clear();
         }
     }
 
-    /// Adds output cell `k` (`oy * wo + ox`, `k < ho * wo`) to this run.
+    /// Adds output cell `k` (`oy * wo + ox`, `k < ho * wo`) to this run; a cell already added is not added again.
     pub fn push(&mut self, k: usize) {
+        if std::mem::replace(&mut self.pushed[k], true) {
+            return;
+        }
         let (oy, ox) = (k / self.wo, k % self.wo);
         let p = (oy % self.sh) * self.sw + ox % self.sw;
         self.cells[p].push(k as u32);
@@ -177,57 +196,92 @@ impl SparseDeconv {
 
     /// Computes the layer at the pushed cells into `out` (`[cout, ho*wo]`), with `bias` and an optional ReLU;
     /// the input is the channel concatenation of `sources` (each `[channels, hi*wi]`, channels summing to
-    /// `cin`). The GEMMs are sequential: they are small (at most [`CHUNK`] rows), and faer's parallel product
-    /// allocates for such shapes.
-    pub fn run(&mut self, sources: &[&[f32]], bias: &[f32], relu: bool, out: &mut [f32]) {
-        let (cin, cout) = (self.cin, self.cout);
+    /// `cin`). With `par` of degree 2 or more the chunks alternate between two rayon workers; each GEMM is
+    /// sequential (at most [`CHUNK`] rows, and faer's parallel product allocates for such shapes).
+    pub fn run(&mut self, sources: &[&[f32]], bias: &[f32], relu: bool, out: &mut [f32], par: Par) {
         debug_assert_eq!(
             sources.iter().map(|s| s.len()).sum::<usize>(),
-            cin * self.hi * self.wi
+            self.cin * self.hi * self.wi
         );
-        debug_assert_eq!(out.len(), cout * self.hw_out);
+        debug_assert_eq!(out.len(), self.cout * self.hw_out);
         self.gather_compact(sources);
-        for pi in 0..self.phases.len() {
-            let ntaps = self.phases[pi].taps.len();
-            let k = ntaps * cin;
-            let n_cells = self.cells[pi].len();
-            let mut start = 0;
-            while start < n_cells {
-                let nc = CHUNK.min(n_cells - start);
-                for j in 0..nc {
-                    let c = self.cells[pi][start + j] as usize;
-                    let (qy, qx) = (c / self.wo / self.sh, c % self.wo / self.sw);
-                    for t in 0..ntaps {
-                        let tap = self.phases[pi].taps[t];
-                        let row = self
-                            .input_at(qy, qx, &tap)
-                            .map_or(0, |i| self.slot[i] as usize);
-                        let dst = (j * ntaps + t) * cin;
-                        self.x[dst..dst + cin]
-                            .copy_from_slice(&self.compact[row * cin..(row + 1) * cin]);
-                    }
-                }
-                let w = &self.wp[self.phases[pi].w_off..self.phases[pi].w_off + k * cout];
-                gemm(
-                    rm_mut(&mut self.y, nc, cout),
-                    false,
-                    rm(&self.x, nc, k),
-                    rm(w, k, cout),
-                    Par::Seq,
-                );
-                for (j, y) in self.y[..nc * cout].chunks_exact(cout).enumerate() {
-                    let cell = self.cells[pi][start + j] as usize;
-                    for (co, (&v, &b)) in y.iter().zip(bias).enumerate() {
-                        out[co * self.hw_out + cell] = act(v + b, relu);
-                    }
-                }
-                start += nc;
-            }
+        let chunks: usize = self.cells.iter().map(|c| c.len().div_ceil(CHUNK)).sum();
+        let workers = if par.degree() >= 2 && chunks >= 2 {
+            2
+        } else {
+            1
+        };
+        let mut scratch = std::mem::take(&mut self.scratch);
+        let out = OutPtr::new(out, &mut [], self.hw_out);
+        let me = &*self;
+        if workers == 1 {
+            me.work(0, 1, &mut scratch[0], bias, relu, &out);
+        } else {
+            let [s0, s1] = &mut scratch;
+            let out = &out;
+            rayon::join(
+                || me.work(0, 2, s0, bias, relu, out),
+                || me.work(1, 2, s1, bias, relu, out),
+            );
         }
+        self.scratch = scratch;
         for &i in &self.read {
             self.slot[i as usize] = UNSET;
         }
         self.read.clear();
+    }
+
+    /// Worker `w` of `workers`: the chunks `w, w + workers, ...` in phase order, gathered into `s.x`, multiplied
+    /// into `s.y` and written to `out`. Every cell is in one phase's list once ([`SparseDeconv::push`]), so
+    /// workers write disjoint elements.
+    fn work(
+        &self,
+        w: usize,
+        workers: usize,
+        s: &mut Scratch,
+        bias: &[f32],
+        relu: bool,
+        out: &OutPtr<'_>,
+    ) {
+        let (cin, cout) = (self.cin, self.cout);
+        let mut chunk = 0;
+        for (phase, cells) in self.phases.iter().zip(&self.cells) {
+            let ntaps = phase.taps.len();
+            let k = ntaps * cin;
+            let wm = rm(&self.wp[phase.w_off..phase.w_off + k * cout], k, cout);
+            for part in cells.chunks(CHUNK) {
+                chunk += 1;
+                if (chunk - 1) % workers != w {
+                    continue;
+                }
+                let nc = part.len();
+                for (j, &c) in part.iter().enumerate() {
+                    let c = c as usize;
+                    let (qy, qx) = (c / self.wo / self.sh, c % self.wo / self.sw);
+                    for (t, tap) in phase.taps.iter().enumerate() {
+                        let row = self
+                            .input_at(qy, qx, tap)
+                            .map_or(0, |i| self.slot[i] as usize);
+                        let dst = (j * ntaps + t) * cin;
+                        s.x[dst..dst + cin]
+                            .copy_from_slice(&self.compact[row * cin..(row + 1) * cin]);
+                    }
+                }
+                gemm(
+                    rm_mut(&mut s.y, nc, cout),
+                    false,
+                    rm(&s.x, nc, k),
+                    wm,
+                    Par::Seq,
+                );
+                for (y, &cell) in s.y[..nc * cout].chunks_exact(cout).zip(part) {
+                    for (co, (&v, &b)) in y.iter().zip(bias).enumerate() {
+                        // SAFETY: `cell` is in this chunk only, and the chunk is this worker's alone.
+                        unsafe { out.write(co, cell as usize, act(v + b, relu)) };
+                    }
+                }
+            }
+        }
     }
 
     /// Gives every input cell the pushed cells read a row of `compact` (row 0 stays the zeros of reads outside
@@ -268,7 +322,18 @@ mod tests {
     use crate::reference::deconv;
 
     fn shape(cin: usize, cout: usize, k: [usize; 2], s: [usize; 2], p: [usize; 2]) -> LayerShape {
-        let (hi, wi) = (5, 7);
+        shape_of(5, 7, cin, cout, k, s, p)
+    }
+
+    fn shape_of(
+        hi: usize,
+        wi: usize,
+        cin: usize,
+        cout: usize,
+        k: [usize; 2],
+        s: [usize; 2],
+        p: [usize; 2],
+    ) -> LayerShape {
         LayerShape {
             spec: ConvSpec {
                 out_channels: cout,
@@ -318,7 +383,7 @@ mod tests {
             assert_eq!(sp.len(), chosen.len());
             let mut out = vec![f32::NAN; dense.len()];
             let (a, bsrc) = x.split_at(2 * plane);
-            sp.run(&[a, bsrc], &b, false, &mut out);
+            sp.run(&[a, bsrc], &b, false, &mut out, Par::Seq);
             for co in 0..sh.cout() {
                 for c in 0..n_out {
                     let (got, want) = (out[co * n_out + c], dense[co * n_out + c]);
@@ -328,6 +393,44 @@ mod tests {
                         assert!(
                             (got - want).abs() <= 1e-5 * (1.0 + want.abs()),
                             "{k:?} {s:?} cell {c}: {got} vs {want}"
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    /// With two workers (several chunks of cells, pushed with repeats) the result is the dense layer's, as with
+    /// one; a cell pushed twice counts once.
+    #[test]
+    fn two_workers_equal_the_dense_layer() {
+        let sh = shape_of(20, 40, 6, 5, [4, 8], [2, 4], [1, 2]);
+        let (plane, n_out) = (sh.hi * sh.wi, sh.ho * sh.wo);
+        let x = values(sh.cin * plane, 5);
+        let w = values(sh.cin * sh.cout() * 32, 9);
+        let b = values(sh.cout(), 2);
+        let dense = deconv(&sh, &x, &w, &b);
+        let chosen: Vec<usize> = (0..n_out).filter(|c| c % 5 != 2).collect();
+        assert!(chosen.len() > 8 * CHUNK);
+        let mut sp = SparseDeconv::new(&sh);
+        sp.pack(&w);
+        for par in [Par::Seq, Par::rayon(2)] {
+            sp.clear();
+            for &c in chosen.iter().chain(&chosen[..100]) {
+                sp.push(c);
+            }
+            assert_eq!(sp.len(), chosen.len());
+            let mut out = vec![f32::NAN; dense.len()];
+            sp.run(&[&x], &b, true, &mut out, par);
+            for co in 0..sh.cout() {
+                for c in 0..n_out {
+                    let (got, want) = (out[co * n_out + c], dense[co * n_out + c].max(0.0));
+                    if c % 5 == 2 {
+                        assert!(got.is_nan(), "{par:?}: cell {c} was written");
+                    } else {
+                        assert!(
+                            (got - want).abs() <= 1e-5 * (1.0 + want.abs()),
+                            "{par:?} cell {c}: {got} vs {want}"
                         );
                     }
                 }

@@ -17,10 +17,10 @@ use faer::Par;
 
 mod block;
 mod gather;
-mod out;
+pub(crate) mod out;
 mod shifts;
 
-use out::OutPtr;
+pub(crate) use out::OutPtr;
 
 /// Target width (wide-grid columns) of one GEMM block.
 const BLOCK_COLS: usize = 1024;

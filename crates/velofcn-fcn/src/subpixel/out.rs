@@ -9,8 +9,9 @@ use std::marker::PhantomData;
 /// type does not check is which worker writes which element, and that is the contract of
 /// [`OutPtr::write`] and [`OutPtr::row`]. The forward keeps it by giving each worker a disjoint set of phase
 /// rows `qy`: an output element `(co, qy*sh + ry, qx*sw + rx)` belongs to exactly one `(phase, qy)`, so no two
-/// workers touch the same element.
-pub(super) struct OutPtr<'a> {
+/// workers touch the same element. The sparse head ([`crate::sparse`]) gives each worker disjoint chunks of
+/// distinct output cells.
+pub(crate) struct OutPtr<'a> {
     ptr: [*mut f32; 2],
     len: [usize; 2],
     split: usize,
@@ -24,7 +25,7 @@ unsafe impl Sync for OutPtr<'_> {}
 
 impl<'a> OutPtr<'a> {
     /// Channels `0..a.len() / plane` in `a`, the next ones in `b`.
-    pub(super) fn new(a: &'a mut [f32], b: &'a mut [f32], plane: usize) -> Self {
+    pub(crate) fn new(a: &'a mut [f32], b: &'a mut [f32], plane: usize) -> Self {
         Self {
             ptr: [a.as_mut_ptr(), b.as_mut_ptr()],
             len: [a.len(), b.len()],
@@ -57,7 +58,7 @@ impl<'a> OutPtr<'a> {
     /// No other thread may write or read element `(co, off)` during this call, and no slice returned by
     /// [`OutPtr::row`] that covers it may be alive (on any thread). Bounds are checked (a panic, not UB).
     #[inline]
-    pub(super) unsafe fn write(&self, co: usize, off: usize, v: f32) {
+    pub(crate) unsafe fn write(&self, co: usize, off: usize, v: f32) {
         let p = self.at(co, off, 1);
         // SAFETY: in bounds (checked by `at`) and not accessed by anyone else (the caller's promise).
         unsafe { p.write(v) }
@@ -71,7 +72,7 @@ impl<'a> OutPtr<'a> {
     /// no other slice from [`OutPtr::row`] (on this thread either) and no [`OutPtr::write`]. Bounds are checked
     /// (a panic, not UB).
     #[inline]
-    pub(super) unsafe fn row(&self, co: usize, off: usize, len: usize) -> &'a mut [f32] {
+    pub(crate) unsafe fn row(&self, co: usize, off: usize, len: usize) -> &'a mut [f32] {
         let p = self.at(co, off, len);
         // SAFETY: in bounds (checked by `at`), inside the buffers borrowed for `'a`, and accessed through this
         // slice only while it lives (the caller's promise).
