@@ -113,21 +113,21 @@ pub enum TableError {
 }
 
 /// The shipped table (`config/pipeline.toml`'s `[detect.confidence]`, for [`crate::DetectConfig::pipeline`]): fitted
-/// by `velofcn calibrate --seed 11 --frames 300` (the tuning frames; 2430 detections of the shipped model, 40% of
+/// by `velofcn calibrate --seed 11 --frames 300` (the tuning frames; 2371 detections of the shipped model, 44% of
 /// them true cars at BEV IoU 0.7), for that `[detect]` and `models/velofcn-sim.safetensors`.
 const PIPELINE_KNOTS: [(f64, f64); 12] = [
-    (0.1350, 0.0319),
-    (1.3462, 0.0515),
-    (2.5953, 0.1299),
-    (4.0587, 0.1985),
-    (5.5485, 0.2868),
-    (7.2643, 0.3407),
-    (9.6968, 0.3897),
-    (13.6404, 0.4142),
-    (19.7352, 0.5123),
-    (29.6096, 0.6495),
-    (48.2627, 0.8309),
-    (90.4423, 0.9419),
+    (0.1194, 0.0226),
+    (1.6424, 0.0779),
+    (3.1280, 0.1583),
+    (4.7047, 0.2538),
+    (6.3167, 0.3090),
+    (8.4609, 0.4196),
+    (11.6445, 0.4296),
+    (15.9200, 0.4799),
+    (23.3555, 0.6256),
+    (35.8890, 0.7714),
+    (53.4735, 0.8417),
+    (88.2901, 0.9665),
 ];
 
 impl ConfidenceConfig {
