@@ -65,6 +65,11 @@ pub enum BoxHead {
 pub struct InferConfig {
     /// How the box map is computed. Default `sparse`.
     pub box_head: BoxHead,
+    /// Milliseconds before (and after) the next point map is due, predicted from the stream's period, during
+    /// which infer keeps its cores busy instead of sleeping (0 to 50; 0, the default: off). A core that has
+    /// slept most of a 100 ms frame period runs the network slower until its clock is back up; see
+    /// `velofcn_service::prewarm`.
+    pub prewarm_ms: u32,
 }
 
 /// `[ipc]`: service prefix and per-topic QoS.

@@ -131,6 +131,8 @@ pub(crate) fn validate(c: &PipelineConfig, file: &Path) -> Checked {
         return Err(p.fail("rows, cols", (pr.rows, pr.cols), e.to_string()));
     }
 
+    t("infer").count_within("prewarm_ms", u64::from(c.infer.prewarm_ms), 0, 50)?;
+
     let d = t("detect");
     let dc = &c.detect;
     d.within(

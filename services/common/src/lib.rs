@@ -20,6 +20,7 @@ pub mod detect;
 pub mod infer;
 pub mod ingest;
 pub mod ports;
+pub mod prewarm;
 pub mod runtime;
 pub mod stage;
 

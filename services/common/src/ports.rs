@@ -3,7 +3,7 @@
 //! publishers (detect).
 
 use std::collections::VecDeque;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use anyhow::Result;
 use velofcn_config::PipelineConfig;
@@ -17,6 +17,7 @@ use velofcn_msgs::{
 };
 use velofcn_trace::monotonic_ns;
 
+use crate::prewarm::{Prewarm, spin_once};
 use crate::runtime::StageEnv;
 use crate::stage::{InCounts, InFrame, Input, Next, OutCounts, Output};
 
@@ -53,6 +54,8 @@ pub struct NewestPointMap {
     sub: MapSubscriber,
     waiter: Waiter,
     skipped: u64,
+    /// `[infer] prewarm_ms`: busy cores around the next map's due time.
+    prewarm: Prewarm,
 }
 
 impl NewestPointMap {
@@ -62,6 +65,44 @@ impl NewestPointMap {
             sub: MapSubscriber::new(bus, topics::POINT_MAP, POINT_MAP_PLANES, &c.ipc.point_map)?,
             waiter: Waiter::new()?,
             skipped: 0,
+            prewarm: Prewarm::new(Duration::from_millis(c.infer.prewarm_ms.into()))?,
+        })
+    }
+
+    /// The newest map, with the cores kept busy over `[start, end)`: waits until `start` (or `timeout`), then
+    /// spins on the subscriber until `end`, then waits as usual.
+    fn prewarmed(
+        &mut self,
+        start: Instant,
+        end: Instant,
+        timeout: Duration,
+    ) -> Result<Option<MapSample>, IpcError> {
+        if let Some(f) = self.drain()? {
+            return Ok(Some(f));
+        }
+        let now = Instant::now();
+        if now < start {
+            self.waiter
+                .wait_into(&[&self.sub], (start - now).min(timeout), &mut [false])?;
+            if let Some(f) = self.drain()? {
+                return Ok(Some(f));
+            }
+            if Instant::now() < start {
+                return Ok(None);
+            }
+        }
+        if Instant::now() < end {
+            self.prewarm.spinning(end);
+            while Instant::now() < end {
+                if let Some(f) = self.drain()? {
+                    return Ok(Some(f));
+                }
+                spin_once();
+            }
+            self.prewarm.stop();
+        }
+        take_or_wait(self, Self::drain, |s| {
+            s.waiter.wait_into(&[&s.sub], timeout, &mut [false])
         })
     }
 
@@ -81,9 +122,15 @@ impl Input for NewestPointMap {
     type Frame<'a> = MapSample;
 
     fn next(&mut self, _: &StageEnv, timeout: Duration) -> Result<Next<MapSample>> {
-        let newest = take_or_wait(self, Self::drain, |s| {
-            s.waiter.wait_into(&[&s.sub], timeout, &mut [false])
-        })?;
+        let newest = match self.prewarm.window() {
+            Some((start, end)) => self.prewarmed(start, end, timeout)?,
+            None => take_or_wait(self, Self::drain, |s| {
+                s.waiter.wait_into(&[&s.sub], timeout, &mut [false])
+            })?,
+        };
+        if newest.is_some() {
+            self.prewarm.arrived(Instant::now());
+        }
         let counts = self.counts();
         Ok(taken(newest, |f| *f.header(), counts))
     }

@@ -102,6 +102,14 @@ struct ForwardArgs {
     /// The objectness threshold of the candidates, with --sparse (`[detect] objectness_threshold`).
     #[arg(long, value_name = "P", default_value_t = 0.5)]
     threshold: f32,
+    /// Sleep this many milliseconds before each timed forward (the idle time between frames of a paced
+    /// stream: 85 at 10 Hz for a 15 ms forward); 0: back to back.
+    #[arg(long, value_name = "MS", default_value_t = 0)]
+    idle_ms: u64,
+    /// After the idle time, keep every thread busy this many milliseconds before the forward (what
+    /// `[infer] prewarm_ms` does between frames); 0: no.
+    #[arg(long, value_name = "MS", default_value_t = 0)]
+    spin_ms: u64,
 }
 
 impl ForwardArgs {
@@ -115,6 +123,8 @@ impl ForwardArgs {
             layers: false,
             sparse: false,
             threshold: 0.5,
+            idle_ms: 0,
+            spin_ms: 0,
         }
     }
 }
@@ -178,12 +188,25 @@ fn forward(a: &ForwardArgs) -> Res<()> {
     let peak = measured_peak(threads);
     let p = par(threads);
     let mut run = Runner::new(&fcn, &input, a)?;
-    run.forward(&fcn, &input, p)?;
+    let fwd = |run: &mut Runner| -> Res<()> { run.forward(&fcn, &input, p).map(|_| ()) };
+    fwd(&mut run)?;
     let mut times = Vec::with_capacity(iters);
     let mut layer_times = Vec::with_capacity(iters);
     for _ in 0..iters {
+        if a.idle_ms > 0 {
+            std::thread::sleep(std::time::Duration::from_millis(a.idle_ms));
+        }
+        if a.spin_ms > 0 {
+            // Every thread of the pool busy until then, as infer's `[infer] prewarm_ms` keeps its cores.
+            let until = Instant::now() + std::time::Duration::from_millis(a.spin_ms);
+            rayon::broadcast(|_| {
+                while Instant::now() < until {
+                    std::hint::spin_loop();
+                }
+            });
+        }
         let t = Instant::now();
-        run.forward(&fcn, &input, p)?;
+        fwd(&mut run)?;
         times.push(t.elapsed().as_secs_f64());
         layer_times.push(run.layer_times());
     }
