@@ -14,7 +14,10 @@
 //!    from one side form an L on two faces, and the cost is least when the box's axes lie along them. Ties go to
 //!    the heading nearest the network's. A range below 45 degrees keeps the network's choice of which axis is the
 //!    length.
-//! 3. **Size and faces.** The points' extents along and across the heading (trimmed by `trim` at each end) bound
+//! 3. **Size and faces.** Points gathered beyond a face that does not face the sensor (in the margin) count
+//!    only when a chain of steps of at most `gap` along that axis links them to the face: a car parked `gap` or
+//!    more behind or beside is not taken for this one's end. Beyond a face that the sensor sees, every point
+//!    counts (that face may be where the box is short). The points' extents along and across the heading (trimmed by `trim` at each end) bound
 //!    the length and width from below. Along each axis, when the sensor lies beyond one face, that face is what
 //!    the lidar saw: the box moves so it lies on the points' extreme on that side, unless points of the map's
 //!    edge columns lie within `face_band` of it (a car cut by the field of view ends in no face). When the sensor lies between
@@ -67,6 +70,9 @@ pub struct PointFitConfig {
     /// An extreme of the points with a point of the map's first or last column within this many metres is the
     /// field of view, not a face, and is not moved onto.
     pub face_band: f64,
+    /// Points in the margin beyond a face count for the extents only when linked to the face by steps of at
+    /// most this many metres along that axis (0: all count).
+    pub gap: f64,
 }
 
 impl Default for PointFitConfig {
@@ -85,6 +91,7 @@ impl Default for PointFitConfig {
             min_span: 0.0,
             search_points: 256,
             face_band: 0.3,
+            gap: 0.3,
         }
     }
 }
@@ -108,6 +115,7 @@ impl PointFitConfig {
         finite_in("fit.full_span", self.full_span, 0.5, 1.0)?;
         finite_in("fit.min_span", self.min_span, 0.0, 1.0)?;
         finite_in("fit.face_band", self.face_band, 0.0, 2.0)?;
+        finite_in("fit.gap", self.gap, 0.0, 2.0)?;
         if !(1..=5).contains(&self.passes) {
             return Err(invalid("fit.passes", "must be in [1, 5]"));
         }
@@ -135,6 +143,8 @@ pub(crate) struct PointFitter {
     edge: Vec<bool>,
     along: Vec<f64>,
     across: Vec<f64>,
+    /// The margin points beyond one face, sorted (for the gap cut).
+    tail: Vec<f64>,
     /// The last pass's span: see [`PointFitter::span`].
     span: f64,
 }
@@ -200,6 +210,7 @@ impl PointFitter {
             edge,
             along,
             across,
+            tail,
             span,
             ..
         } = self;
@@ -223,16 +234,33 @@ impl PointFitter {
             along.push(c * dx + s * dy);
             across.push(-s * dx + c * dy);
         }
-        let (a_lo, a_hi) = trimmed_extent(along, cfg.trim);
-        let (b_lo, b_hi) = trimmed_extent(across, cfg.trim);
-        let length = b.length.max(a_hi - a_lo);
-        let width = b.width.max(b_hi - b_lo);
-        *span = ((a_hi - a_lo) / length).max((b_hi - b_lo) / width);
         // The sensor (origin) in the box's frame.
         let (sa, sb) = (
             -(c * b.center.x + s * b.center.y),
             s * b.center.x - c * b.center.y,
         );
+        if cfg.gap > 0.0 {
+            let ab = linked(along, b.length / 2.0, sa, cfg.gap, tail);
+            let bb = linked(across, b.width / 2.0, sb, cfg.gap, tail);
+            let inside = |v: f64, (lo, hi): (f64, f64)| v >= lo && v <= hi;
+            let mut k = 0;
+            for i in 0..along.len() {
+                if inside(along[i], ab) && inside(across[i], bb) {
+                    (along[k], across[k]) = (along[i], across[i]);
+                    k += 1;
+                }
+            }
+            along.truncate(k);
+            across.truncate(k);
+            if k == 0 {
+                return None;
+            }
+        }
+        let (a_lo, a_hi) = trimmed_extent(along, cfg.trim);
+        let (b_lo, b_hi) = trimmed_extent(across, cfg.trim);
+        let length = b.length.max(a_hi - a_lo);
+        let width = b.width.max(b_hi - b_lo);
+        *span = ((a_hi - a_lo) / length).max((b_hi - b_lo) / width);
         // Which extremes are the field of view's cut: [along lo, along hi, across lo, across hi].
         let cut = faces_cut(local, edge, yaw, [a_lo, a_hi, b_lo, b_hi], cfg.face_band);
         let shift = |lo, hi, sensor, size, cut: [bool; 2]| {
@@ -330,6 +358,31 @@ fn closeness(local: &[[f64; 2]], stride: usize, yaw: f64) -> f64 {
             (a - a0).min(a1 - a).min((b - b0).min(b1 - b))
         })
         .sum()
+}
+
+/// The range `[lo, hi]` of `v` (coordinates along one axis, the box centred at 0 with half-size `half`, the
+/// sensor at `sensor`) that the gap cut keeps: everything within the faces; beyond a face the sensor lies beyond
+/// (it faces the sensor), everything; beyond the others, the values that a chain of steps of at most `gap`,
+/// starting at the face, reaches. `tail` is scratch.
+fn linked(v: &[f64], half: f64, sensor: f64, gap: f64, tail: &mut Vec<f64>) -> (f64, f64) {
+    let mut reach = |sign: f64| {
+        if sign * sensor > half {
+            return f64::INFINITY;
+        }
+        tail.clear();
+        tail.extend(v.iter().map(|&x| sign * x).filter(|&x| x > half));
+        tail.sort_unstable_by(f64::total_cmp);
+        let mut end = half;
+        for &x in tail.iter() {
+            if x - end > gap {
+                break;
+            }
+            end = x;
+        }
+        end
+    };
+    let hi = reach(1.0);
+    (-reach(-1.0), hi)
 }
 
 /// The values at ranks `trim * (n - 1)` and `(1 - trim) * (n - 1)` (rounded) of a non-empty slice, which it

@@ -34,8 +34,9 @@ fn perfect_network_recovers_every_simulated_car_once() {
 }
 
 /// The point fit (not in the paper) keeps the perfect network's boxes on the simulated cars: a far car seen
-/// end-on by a few points may turn a few degrees, and a short car parked close to the next one can grow into
-/// it by up to the gather margin (0.5 m; a 3.3 m car of frame 3 ends at IoU 0.70), so the bounds are looser.
+/// end-on by a few points may turn a few degrees, so the bound on the worst IoU is looser; the mean stays high.
+/// Without the fit's gap cut (`fit.gap = 0`), a 3.3 m car of frame 3 parked close to the next grows into it
+/// (IoU 0.70) and the mean falls to 0.938.
 #[test]
 fn point_fit_keeps_the_perfect_network_on_the_cars() {
     perfect_network_on_simulated_frames(
@@ -46,8 +47,8 @@ fn point_fit_keeps_the_perfect_network_on_the_cars() {
             },
             ..Default::default()
         },
-        0.65,
-        0.93,
+        0.7,
+        0.95,
     );
 }
 

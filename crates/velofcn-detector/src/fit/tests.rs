@@ -112,6 +112,46 @@ fn refits_a_perturbed_box_onto_the_l_shape() {
     }
 }
 
+/// The gap cut: inside the faces everything; beyond a face away from the sensor, what a chain of steps of at
+/// most `gap` reaches; beyond a face towards the sensor, everything.
+#[test]
+fn linked_keeps_what_a_chain_of_small_steps_reaches() {
+    let mut tail = Vec::new();
+    let v = [-2.6, -2.2, -1.9, 0.0, 1.9, 2.1, 2.3, 2.5, 3.0, 3.1];
+    // The sensor between the faces (half 2): +side chain 2.1, 2.3, 2.5, then 3.0 is 0.5 away; -side: -2.2
+    // is 0.2 from the face, -2.6 then 0.4 away.
+    assert_eq!(linked(&v, 2.0, 0.0, 0.3, &mut tail), (-2.2, 2.5));
+    // The sensor beyond the +face: that side keeps everything.
+    assert_eq!(linked(&v, 2.0, 10.0, 0.3, &mut tail), (-2.2, f64::INFINITY));
+    assert_eq!(
+        linked(&v, 2.0, -10.0, 0.3, &mut tail),
+        (f64::NEG_INFINITY, 2.5)
+    );
+    // Nothing beyond a face: the face.
+    assert_eq!(linked(&[0.5], 1.0, 0.0, 0.3, &mut tail), (-1.0, 1.0));
+}
+
+/// A car seen broadside with another parked 0.4 m behind it, inside the gather margin (0.5 m): the box keeps
+/// this car's length instead of growing into the neighbour (it does with the cut off).
+#[test]
+fn a_car_parked_behind_is_not_taken_for_this_ones_end() {
+    let mut rng = ChaCha8Rng::seed_from_u64(8);
+    let car = Box3::new(Vector3::new(0.0, 12.0, -0.9), 3.4, 1.6, 1.5, 0.0);
+    let behind = Box3::new(Vector3::new(1.7 + 0.4 + 2.1, 12.0, -0.9), 4.2, 1.7, 1.5, 0.0);
+    let mut pts = scan_of(&car, &mut rng);
+    pts.extend(scan_of(&behind, &mut rng));
+    let mut f = fitter_over(&pts);
+    let fitted = f.fit(&fitting(), &car).expect("enough points");
+    assert!((fitted.length - car.length).abs() < 0.1, "{fitted:?}");
+    assert!(bev_iou(&fitted, &car) > 0.9, "{fitted:?}");
+    let off = PointFitConfig {
+        gap: 0.0,
+        ..fitting()
+    };
+    let grown = f.fit(&off, &car).expect("enough points");
+    assert!(grown.length > car.length + 0.3, "{grown:?}");
+}
+
 /// A car's points span its box; a pedestrian's, given a car's box, do not.
 #[test]
 fn span_tells_a_car_from_a_person_in_a_car_box() {
