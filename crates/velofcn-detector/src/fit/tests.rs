@@ -137,7 +137,13 @@ fn linked_keeps_what_a_chain_of_small_steps_reaches() {
 fn a_car_parked_behind_is_not_taken_for_this_ones_end() {
     let mut rng = ChaCha8Rng::seed_from_u64(8);
     let car = Box3::new(Vector3::new(0.0, 12.0, -0.9), 3.4, 1.6, 1.5, 0.0);
-    let behind = Box3::new(Vector3::new(1.7 + 0.4 + 2.1, 12.0, -0.9), 4.2, 1.7, 1.5, 0.0);
+    let behind = Box3::new(
+        Vector3::new(1.7 + 0.4 + 2.1, 12.0, -0.9),
+        4.2,
+        1.7,
+        1.5,
+        0.0,
+    );
     let mut pts = scan_of(&car, &mut rng);
     pts.extend(scan_of(&behind, &mut rng));
     let mut f = fitter_over(&pts);
