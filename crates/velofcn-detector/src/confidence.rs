@@ -113,21 +113,21 @@ pub enum TableError {
 }
 
 /// The shipped table (`config/pipeline.toml`'s `[detect.confidence]`, for [`crate::DetectConfig::pipeline`]): fitted
-/// by `velofcn calibrate --seed 11 --frames 300` (the tuning frames; 2371 detections of the shipped model, 44% of
+/// by `velofcn calibrate --seed 11 --frames 300` (the tuning frames; 2392 detections of the shipped model, 47% of
 /// them true cars at BEV IoU 0.7), for that `[detect]` and `models/velofcn-sim.safetensors`.
 const PIPELINE_KNOTS: [(f64, f64); 12] = [
-    (0.1194, 0.0226),
-    (1.6424, 0.0779),
-    (3.1280, 0.1583),
-    (4.7047, 0.2538),
-    (6.3167, 0.3090),
-    (8.4609, 0.4196),
-    (11.6445, 0.4296),
-    (15.9200, 0.4799),
-    (23.3555, 0.6256),
-    (35.8890, 0.7714),
-    (53.4735, 0.8417),
-    (88.2901, 0.9665),
+    (0.1173, 0.0124),
+    (1.5552, 0.1119),
+    (3.2641, 0.1816),
+    (4.9429, 0.2711),
+    (6.6773, 0.3308),
+    (8.9029, 0.5149),
+    (12.0211, 0.5199),
+    (16.5968, 0.5498),
+    (24.0285, 0.6343),
+    (35.7162, 0.7388),
+    (53.4407, 0.8433),
+    (94.8558, 0.9508),
 ];
 
 impl ConfidenceConfig {

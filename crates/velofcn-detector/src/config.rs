@@ -170,7 +170,7 @@ impl DetectConfig {
                 max_bev_iou: 0.0,
             },
             confidence: ConfidenceConfig::pipeline(),
-            min_confidence: 0.1639,
+            min_confidence: 0.1810,
             ..Self::default()
         }
     }
