@@ -384,18 +384,28 @@ mod tests {
             let mut out = vec![f32::NAN; dense.len()];
             let (a, bsrc) = x.split_at(2 * plane);
             sp.run(&[a, bsrc], &b, false, &mut out, Par::Seq);
-            for co in 0..sh.cout() {
-                for c in 0..n_out {
-                    let (got, want) = (out[co * n_out + c], dense[co * n_out + c]);
-                    if c % 3 == 1 {
-                        assert!(got.is_nan(), "cell {c} was written");
-                    } else {
-                        assert!(
-                            (got - want).abs() <= 1e-5 * (1.0 + want.abs()),
-                            "{k:?} {s:?} cell {c}: {got} vs {want}"
-                        );
-                    }
-                }
+            matches_dense(&out, &dense, n_out, |c| c % 3 != 1, &format!("{k:?} {s:?}"));
+        }
+    }
+
+    /// `out` equals `dense` (up to f32 rounding) at every chosen cell of each channel's `n_out`, and is still NaN
+    /// at the others.
+    fn matches_dense(
+        out: &[f32],
+        dense: &[f32],
+        n_out: usize,
+        chosen: impl Fn(usize) -> bool,
+        what: &str,
+    ) {
+        for (i, (&got, &want)) in out.iter().zip(dense).enumerate() {
+            let c = i % n_out;
+            if chosen(c) {
+                assert!(
+                    (got - want).abs() <= 1e-5 * (1.0 + want.abs()),
+                    "{what} cell {c}: {got} vs {want}"
+                );
+            } else {
+                assert!(got.is_nan(), "{what}: cell {c} was written");
             }
         }
     }
@@ -422,19 +432,8 @@ mod tests {
             assert_eq!(sp.len(), chosen.len());
             let mut out = vec![f32::NAN; dense.len()];
             sp.run(&[&x], &b, true, &mut out, par);
-            for co in 0..sh.cout() {
-                for c in 0..n_out {
-                    let (got, want) = (out[co * n_out + c], dense[co * n_out + c].max(0.0));
-                    if c % 5 == 2 {
-                        assert!(got.is_nan(), "{par:?}: cell {c} was written");
-                    } else {
-                        assert!(
-                            (got - want).abs() <= 1e-5 * (1.0 + want.abs()),
-                            "{par:?} cell {c}: {got} vs {want}"
-                        );
-                    }
-                }
-            }
+            let relu: Vec<f32> = dense.iter().map(|v| v.max(0.0)).collect();
+            matches_dense(&out, &relu, n_out, |c| c % 5 != 2, &format!("{par:?}"));
         }
     }
 
