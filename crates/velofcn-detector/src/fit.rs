@@ -14,14 +14,14 @@
 //!    from one side form an L on two faces, and the cost is least when the box's axes lie along them. Ties go to
 //!    the heading nearest the network's. A range below 45 degrees keeps the network's choice of which axis is the
 //!    length.
-//! 3. **Size and faces.** Points gathered beyond a face that does not face the sensor (in the margin) count
-//!    only when a chain of steps of at most `gap` along that axis links them to the face: a car parked `gap` or
-//!    more behind or beside is not taken for this one's end. Beyond a face that the sensor sees, every point
-//!    counts (that face may be where the box is short). The points' extents along and across the heading (trimmed by `trim` at each end) bound
-//!    the length and width from below. Along each axis, when the sensor lies beyond one face, that face is what
-//!    the lidar saw: the box moves so it lies on the points' extreme on that side, unless points of the map's
-//!    edge columns lie within `face_band` of it (a car cut by the field of view ends in no face). When the sensor lies between
-//!    the faces (a car seen broadside has both ends in view) and the points span at least `full_span` of the
+//! 3. **Size and faces.** Points gathered beyond a face that does not face the sensor (in the margin) count only
+//!    when a chain of steps of at most `gap` along that axis links them to the face: a car parked `gap` or more behind
+//!    or beside is not taken for this one's end. Beyond a face that the sensor sees, every point counts (that face may
+//!    be where the box is short). The points' extents along and across the heading (trimmed by `trim` at each end)
+//!    bound the length and width from below. Along each axis, when the sensor lies beyond one face, that face is what
+//!    the lidar saw: the box moves so it lies on the points' extreme on that side, unless points of the map's edge
+//!    columns lie within `face_band` of it (a car cut by the field of view ends in no face). When the sensor lies
+//!    between the faces (a car seen broadside has both ends in view) and the points span at least `full_span` of the
 //!    box along that axis, the box is centred on them; otherwise that axis is not moved. Each move is at most
 //!    `max_shift`.
 //!
@@ -170,7 +170,8 @@ impl PointFitter {
         self.grid.build(self.points.iter().map(|p| (p.x, p.y)));
     }
 
-    /// The box refitted to the indexed points, or `None` when the first pass gathered fewer than `min_points`.
+    /// The box refitted to the indexed points, or `None` when the first pass gathered fewer than `min_points`
+    /// (or the gap cut left none of them).
     pub(crate) fn fit(&mut self, cfg: &PointFitConfig, b: &Box3) -> Option<Box3> {
         let mut fitted = self.fit_once(cfg, b)?;
         for _ in 1..cfg.passes {

@@ -52,9 +52,9 @@ pub struct SensorConfig {
     pub ego_body: Option<EgoBody>,
     /// Per-laser geometry: each laser's azimuth and elevation corrections, the offset of its origin and its
     /// distance bias ([`crate::lasers`]). The default is a real HDL-64E's with KITTI's elevations
-    /// ([`HDL64E_KITTI_LASERS`]), with `elevations_deg` their elevations, ascending; the two must agree. `None` or an empty list (`lasers = []`
-    /// in a file): an ideal sensor, one laser at each of `elevations_deg`, all from the origin
-    /// ([`SensorConfig::ideal`]).
+    /// ([`HDL64E_KITTI_LASERS`]), with `elevations_deg` their elevations, ascending; the two must agree. `None`
+    /// or an empty list (`lasers = []` in a file): an ideal sensor, one laser at each of `elevations_deg`, all
+    /// from the origin ([`SensorConfig::ideal`]).
     pub lasers: Option<Vec<LaserGeometry>>,
 }
 
@@ -73,7 +73,10 @@ impl EgoBody {
     /// KITTI's car under its HDL-64E, fitted to the lowest laser seen in 33 real scans (13 training, 20 testing):
     /// about -20.1 degrees straight ahead (the hood ends 2.0 m ahead, 0.75 m below the sensor), -17.7 degrees
     /// behind (the trunk ends 2.3 m behind) and none blocked to the sides (the body is 1.8 m wide). The default
-    /// lasers cast from the sensor origin, as the fit assumed.
+    /// lasers' origins sit 0.11-0.21 m above the sensor origin (the S2.1's offsets), which moves the lowest return
+    /// ahead below the fitted -20.1 degrees (about -21.4 with the S2.1's own table); raising the hood by 0.11 m
+    /// to match deepened the shadow over the other columns (`velofcn realism`: 5.2 rows from the real one instead
+    /// of 2.9, with that table), so the fit is kept.
     pub const KITTI: EgoBody = EgoBody {
         min: [-2.3, -0.9, -1.5],
         max: [2.04, 0.9, -0.75],

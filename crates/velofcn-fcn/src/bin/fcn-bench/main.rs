@@ -188,8 +188,7 @@ fn forward(a: &ForwardArgs) -> Res<()> {
     let peak = measured_peak(threads);
     let p = par(threads);
     let mut run = Runner::new(&fcn, &input, a)?;
-    let fwd = |run: &mut Runner| -> Res<()> { run.forward(&fcn, &input, p).map(|_| ()) };
-    fwd(&mut run)?;
+    run.forward(&fcn, &input, p)?;
     let mut times = Vec::with_capacity(iters);
     let mut layer_times = Vec::with_capacity(iters);
     for _ in 0..iters {
@@ -206,7 +205,7 @@ fn forward(a: &ForwardArgs) -> Res<()> {
             });
         }
         let t = Instant::now();
-        fwd(&mut run)?;
+        run.forward(&fcn, &input, p)?;
         times.push(t.elapsed().as_secs_f64());
         layer_times.push(run.layer_times());
     }
