@@ -339,16 +339,22 @@ impl DeconvPlan {
         let wslot = self.worker_slot();
         let workers = par.degree().clamp(1, (tmp.len() / wslot.max(1)).max(1));
         let max_qy = self.phases.iter().map(|p| p.qy).max().unwrap_or(0);
-        let rows = self.block_rows().min(max_qy.div_ceil(workers)).max(1);
-        let blocks = max_qy.div_ceil(rows);
-        // Worker `w` takes blocks `w*per..(w+1)*per`, so the workers' phase rows `qy` are disjoint: the
-        // contract of `row_block`'s writes through `out`.
+        // Worker `w` takes the phase rows `share(w)..share(w + 1)`: equal shares (whole blocks of
+        // `block_rows` would give one worker 21 of deconv6b's 32 rows and the other 11), disjoint, which is the
+        // contract of `row_block`'s writes through `out`. Each share runs in equal blocks of at most
+        // `block_rows`.
+        let share = |w: usize| w * max_qy / workers;
         let work = |(w, t): (usize, &mut [f32])| {
-            let per = blocks.div_ceil(workers);
-            for blk in w * per..((w + 1) * per).min(blocks) {
-                let q0 = blk * rows;
+            let (q_lo, q_hi) = (share(w), share(w + 1));
+            let len = q_hi - q_lo;
+            if len == 0 {
+                return;
+            }
+            let rows = len.div_ceil(len.div_ceil(self.block_rows()));
+            for q0 in (q_lo..q_hi).step_by(rows) {
+                let n = rows.min(q_hi - q0);
                 for &(lo, hi) in &self.by_ry {
-                    self.row_block(&self.phases[lo..hi], q0, rows, xp, wt, b, relu, t, out);
+                    self.row_block(&self.phases[lo..hi], q0, n, xp, wt, b, relu, t, out);
                 }
             }
         };
@@ -359,6 +365,57 @@ impl DeconvPlan {
                 .for_each(work);
         } else {
             work((0, &mut tmp[..wslot]));
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::ConvSpec;
+    use crate::reference::{deconv, noise};
+
+    /// deconv6b's geometry (32 x 128 up 2 x 4, kernel 4 x 8) with few channels: 32 phase rows in blocks of 7,
+    /// so the workers' shares are several blocks each and do not fall on block edges. Every worker count gives
+    /// the direct transposed convolution.
+    #[test]
+    fn forward_on_any_worker_count_equals_the_direct_deconv() {
+        let spec = ConvSpec {
+            out_channels: 3,
+            kernel: [4, 8],
+            stride: [2, 4],
+            padding: [1, 2],
+        };
+        let s = LayerShape {
+            spec,
+            cin: 4,
+            hi: 32,
+            wi: 128,
+            ho: 64,
+            wo: 512,
+        };
+        let (x, w, b) = (
+            noise(s.cin * s.hi * s.wi, 1),
+            noise(s.weight_len(), 2),
+            noise(3, 3),
+        );
+        let want = deconv(&s, &x, &w, &b);
+        let plan = DeconvPlan::new(&s).with_gather(false);
+        assert!(plan.block_rows() < s.hi / 2);
+        let mut xp = vec![0.0; plan.padded_len()];
+        plan.pad_in(&x, 0, &mut xp);
+        let mut wt = vec![0.0; plan.packed_len()];
+        plan.pack_weights(&w, &mut wt);
+        for workers in [1, 2, 3, 5] {
+            let mut tmp = vec![f32::NAN; plan.tmp_len(workers)];
+            let mut y = vec![f32::NAN; want.len()];
+            plan.forward(&xp, &wt, &b, false, &mut tmp, &mut y, Par::rayon(workers));
+            for (i, (a, e)) in y.iter().zip(&want).enumerate() {
+                assert!(
+                    (a - e).abs() <= 1e-5 * (1.0 + e.abs()),
+                    "{workers} workers, at {i}: {a} vs {e}"
+                );
+            }
         }
     }
 }
