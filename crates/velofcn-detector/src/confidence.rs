@@ -113,21 +113,21 @@ pub enum TableError {
 }
 
 /// The shipped table (`config/pipeline.toml`'s `[detect.confidence]`, for [`crate::DetectConfig::pipeline`]): fitted
-/// by `velofcn calibrate --seed 11 --frames 300` (the tuning frames; 2555 detections of the shipped model, 45% of
+/// by `velofcn calibrate --seed 11 --frames 300` (the tuning frames; 2392 detections of the shipped model, 47% of
 /// them true cars at BEV IoU 0.7), for that `[detect]` and `models/velofcn-sim.safetensors`.
 const PIPELINE_KNOTS: [(f64, f64); 12] = [
-    (0.1000, 0.0164),
-    (1.3415, 0.1005),
-    (2.8107, 0.1285),
-    (4.5286, 0.2453),
-    (6.1587, 0.3061),
-    (8.1698, 0.4463),
-    (11.1866, 0.5537),
-    (15.1702, 0.5537),
-    (22.1890, 0.5771),
-    (33.1800, 0.7500),
-    (50.6223, 0.8248),
-    (91.6149, 0.9554),
+    (0.1173, 0.0124),
+    (1.5552, 0.1119),
+    (3.2641, 0.1816),
+    (4.9429, 0.2711),
+    (6.6773, 0.3308),
+    (8.9029, 0.5149),
+    (12.0211, 0.5199),
+    (16.5968, 0.5498),
+    (24.0285, 0.6343),
+    (35.7162, 0.7388),
+    (53.4407, 0.8433),
+    (94.8558, 0.9508),
 ];
 
 impl ConfidenceConfig {

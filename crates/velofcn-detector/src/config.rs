@@ -148,11 +148,12 @@ impl Default for DetectConfig {
 
 impl DetectConfig {
     /// The pipeline's detection stage, as `config/pipeline.toml`'s `[detect]` sets it (a test checks the two
-    /// agree): the paper's NMS, the point fit with `min_span` 0.6, the size
+    /// agree): the paper's NMS plus the centre suppression (3 m), the point fit with `min_span` 0.6, the size
     /// gate and the purity ranking without overlaps, the shipped confidence table ([`ConfidenceConfig::pipeline`])
     /// and its F1-best gate (`min_confidence`). Not in the paper; training's validation runs it.
     pub fn pipeline() -> Self {
         Self {
+            centre_reach: 3.0,
             fit: PointFitConfig {
                 enabled: true,
                 min_span: 0.6,
@@ -169,7 +170,7 @@ impl DetectConfig {
                 max_bev_iou: 0.0,
             },
             confidence: ConfidenceConfig::pipeline(),
-            min_confidence: 0.1673,
+            min_confidence: 0.1810,
             ..Self::default()
         }
     }
