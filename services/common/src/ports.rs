@@ -101,6 +101,11 @@ impl NewestPointMap {
             }
             self.prewarm.stop();
         }
+        self.newest_or_wait(timeout)
+    }
+
+    /// The newest map now, or the first to arrive within `timeout`.
+    fn newest_or_wait(&mut self, timeout: Duration) -> Result<Option<MapSample>, IpcError> {
         take_or_wait(self, Self::drain, |s| {
             s.waiter.wait_into(&[&s.sub], timeout, &mut [false])
         })
@@ -124,9 +129,7 @@ impl Input for NewestPointMap {
     fn next(&mut self, _: &StageEnv, timeout: Duration) -> Result<Next<MapSample>> {
         let newest = match self.prewarm.window() {
             Some((start, end)) => self.prewarmed(start, end, timeout)?,
-            None => take_or_wait(self, Self::drain, |s| {
-                s.waiter.wait_into(&[&s.sub], timeout, &mut [false])
-            })?,
+            None => self.newest_or_wait(timeout)?,
         };
         if newest.is_some() {
             self.prewarm.arrived(Instant::now());

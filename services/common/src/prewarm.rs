@@ -71,7 +71,7 @@ impl Prewarm {
 
     /// Records a frame's arrival at `now` and stops the spinning.
     pub fn arrived(&mut self, now: Instant) {
-        self.shared.until_ns.store(0, Ordering::Relaxed);
+        self.stop();
         if let Some(last) = self.last {
             let gap = now.saturating_duration_since(last);
             if gap < MAX_PERIOD {
@@ -104,7 +104,7 @@ impl Prewarm {
         }
     }
 
-    /// Stops the helper (the window closed without a frame).
+    /// Stops the helper's spinning (a frame came, or the window closed without one).
     pub fn stop(&self) {
         self.shared.until_ns.store(0, Ordering::Relaxed);
     }
