@@ -263,6 +263,17 @@ mod tests {
         Ok(())
     }
 
+    /// The transposed-conv plan of `s` in form 0 (as planned: Winograd where it fits), 1 (no Winograd: shift
+    /// groups where they fit), 2 (one GEMM per tap) or 3 (gather).
+    fn deconv_form(s: &LayerShape, form: usize) -> DeconvPlan {
+        let plan = DeconvPlan::new(s).with_gather(form == 3);
+        match form {
+            1 => plan.without_winograd(),
+            2 => plan.without_shifts(),
+            _ => plan,
+        }
+    }
+
     fn relu(v: &mut [f32]) {
         v.iter_mut().for_each(|x| *x = x.max(0.0));
     }
@@ -277,9 +288,8 @@ mod tests {
             let b = noise(s.cout(), seed + 2);
             let mut want = reference::deconv(&s, &x, &w, &b);
             if act { relu(&mut want); }
-            for (gather, shifts) in [(false, true), (false, false), (true, false)] {
-                let plan = DeconvPlan::new(&s).with_gather(gather);
-                let plan = if shifts { plan } else { plan.without_shifts() };
+            for form in 0..4 {
+                let plan = deconv_form(&s, form);
                 let mut xp = vec![0.0; plan.padded_len()];
                 // Two sources, like a concat: split the channels.
                 let split = s.cin / 2;
@@ -311,9 +321,8 @@ mod tests {
             let (ba, bb) = (noise(s.cout(), seed + 3), noise(extra, seed + 4));
             let (want_a, want_b) = (reference::deconv(&s, &x, &wa, &ba), reference::deconv(&sb, &x, &wb, &bb));
             let pair = LayerShape { spec: ConvSpec { out_channels: s.cout() + extra, ..s.spec }, ..s };
-            for (gather, shifts) in [(false, true), (false, false), (true, false)] {
-                let plan = DeconvPlan::new(&pair).with_gather(gather);
-                let plan = if shifts { plan } else { plan.without_shifts() };
+            for form in 0..4 {
+                let plan = deconv_form(&pair, form);
                 let mut xp = vec![0.0; plan.padded_len()];
                 plan.pad_in(&x, 0, &mut xp);
                 let mut wt = vec![0.0; plan.packed_len()];

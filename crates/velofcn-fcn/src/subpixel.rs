@@ -10,7 +10,9 @@
 //! blocks of rows of about 1024 wide-grid columns, so both operands stay in L2. A block's `sw` column phases of
 //! one row phase are computed together (the taps of all of them that read the same input shift as one GEMM,
 //! `shifts` submodule) and then interleaved into whole output rows with bias and ReLU (contiguous stores; a strided
-//! per-phase scatter only where the phases do not tile the row).
+//! per-phase scatter only where the phases do not tile the row). Where every phase reads two input rows (the
+//! network's kernel 4 over stride 2), the pairs of phase rows run in Winograd F(2, 2) form instead (`winograd`
+//! submodule): 3 GEMMs where the direct form has 4.
 
 use crate::config::LayerShape;
 use faer::Par;
@@ -19,6 +21,7 @@ mod block;
 mod gather;
 pub(crate) mod out;
 mod shifts;
+mod winograd;
 
 pub(crate) use out::OutPtr;
 
@@ -68,6 +71,9 @@ pub struct DeconvPlan {
     gather: bool,
     /// Per row phase, the tap GEMMs grouped by input shift (`subpixel::shifts`); empty when not used.
     shifts: Vec<Vec<shifts::ShiftGroup>>,
+    /// Per row phase, the Winograd form (`subpixel::winograd`); empty when not used. It takes precedence over
+    /// `shifts`.
+    wino: Vec<winograd::WinoRow>,
 }
 
 /// Per-dimension taps of one output phase: `(k, d)` with input index `q + d`.
@@ -173,9 +179,11 @@ impl DeconvPlan {
             interleave,
             gather: false,
             shifts: Vec::new(),
+            wino: Vec::new(),
         };
         plan.gather = plan.gather_suits();
         plan.shifts = plan.plan_shifts();
+        plan.wino = plan.plan_winograd();
         plan
     }
 
@@ -184,13 +192,28 @@ impl DeconvPlan {
     pub(crate) fn with_gather(mut self, on: bool) -> Self {
         self.gather = on;
         self.shifts = self.plan_shifts();
+        self.wino = self.plan_winograd();
         self
+    }
+
+    /// The same plan without the Winograd form (tests run both forms).
+    #[cfg(test)]
+    pub(crate) fn without_winograd(mut self) -> Self {
+        self.wino.clear();
+        self
+    }
+
+    /// Whether the plan runs in Winograd form.
+    #[cfg(test)]
+    pub(crate) fn uses_winograd(&self) -> bool {
+        !self.wino.is_empty()
     }
 
     /// The same plan without the shift-grouped tap GEMMs (tests run both forms).
     #[cfg(test)]
     pub(crate) fn without_shifts(mut self) -> Self {
         self.shifts.clear();
+        self.wino.clear();
         self
     }
 
@@ -221,11 +244,18 @@ impl DeconvPlan {
         if self.gather {
             return self.gather_len();
         }
+        if !self.wino.is_empty() {
+            return workers.max(1) * self.wino_worker_slot();
+        }
         workers.max(1) * self.worker_slot()
     }
 
-    /// Length of the tap-major weight buffer, `cin * cout * kh * kw`.
+    /// Length of the packed weight buffer: `cin * cout * kh * kw` tap-major, or 3 blocks per 2 taps in
+    /// Winograd form.
     pub fn packed_len(&self) -> usize {
+        if !self.wino.is_empty() {
+            return self.wino_blocks() * self.cin * self.cout;
+        }
         self.cin * self.cout * self.kk
     }
 
@@ -243,9 +273,14 @@ impl DeconvPlan {
     /// When the lengths do not add up to the plan's (an internal invariant).
     pub fn pack_weights_pair(&self, wa: &[f32], wb: &[f32], wt: &mut [f32]) {
         let (cin, cout, kk) = (self.cin, self.cout, self.kk);
-        assert_eq!(wa.len() + wb.len(), self.packed_len());
+        assert_eq!(wa.len() + wb.len(), cin * cout * kk);
+        assert_eq!(wt.len(), self.packed_len());
         assert_eq!(wa.len() % (cin * kk).max(1), 0);
         let ca = wa.len() / (cin * kk).max(1);
+        if !self.wino.is_empty() {
+            self.pack_winograd(wa, wb, ca, wt);
+            return;
+        }
         if !self.shifts.is_empty() {
             self.pack_shifts(wa, wb, ca, wt);
             return;
@@ -336,6 +371,10 @@ impl DeconvPlan {
             self.forward_gather(xp, wt, b, relu, tmp, out, par);
             return;
         }
+        if !self.wino.is_empty() {
+            self.forward_winograd(xp, wt, b, relu, tmp, out, par);
+            return;
+        }
         let wslot = self.worker_slot();
         let workers = par.degree().clamp(1, (tmp.len() / wslot.max(1)).max(1));
         let max_qy = self.phases.iter().map(|p| p.qy).max().unwrap_or(0);
@@ -375,46 +414,58 @@ mod tests {
     use crate::config::ConvSpec;
     use crate::reference::{deconv, noise};
 
-    /// deconv6b's geometry (32 x 128 up 2 x 4, kernel 4 x 8) with few channels: 32 phase rows in blocks of 7,
-    /// so the workers' shares are several blocks each and do not fall on block edges. Every worker count gives
-    /// the direct transposed convolution.
+    /// The network's transposed-conv geometries with few channels: deconv4 (8 x 32 up 2 x 2, kernel 4 x 4),
+    /// deconv5 (16 x 64) and deconv6b (32 x 128 up 2 x 4, kernel 4 x 8). deconv6b's 32 phase rows go in blocks
+    /// of 7 (direct form) or 3 tile rows (Winograd form), so the workers' shares are several blocks each and
+    /// do not fall on block edges. Both forms on every worker count give the direct transposed convolution.
     #[test]
     fn forward_on_any_worker_count_equals_the_direct_deconv() {
-        let spec = ConvSpec {
-            out_channels: 3,
-            kernel: [4, 8],
-            stride: [2, 4],
-            padding: [1, 2],
-        };
-        let s = LayerShape {
-            spec,
-            cin: 4,
-            hi: 32,
-            wi: 128,
-            ho: 64,
-            wo: 512,
-        };
-        let (x, w, b) = (
-            noise(s.cin * s.hi * s.wi, 1),
-            noise(s.weight_len(), 2),
-            noise(3, 3),
-        );
-        let want = deconv(&s, &x, &w, &b);
-        let plan = DeconvPlan::new(&s).with_gather(false);
-        assert!(plan.block_rows() < s.hi / 2);
-        let mut xp = vec![0.0; plan.padded_len()];
-        plan.pad_in(&x, 0, &mut xp);
-        let mut wt = vec![0.0; plan.packed_len()];
-        plan.pack_weights(&w, &mut wt);
-        for workers in [1, 2, 3, 5] {
-            let mut tmp = vec![f32::NAN; plan.tmp_len(workers)];
-            let mut y = vec![f32::NAN; want.len()];
-            plan.forward(&xp, &wt, &b, false, &mut tmp, &mut y, Par::rayon(workers));
-            for (i, (a, e)) in y.iter().zip(&want).enumerate() {
-                assert!(
-                    (a - e).abs() <= 1e-5 * (1.0 + e.abs()),
-                    "{workers} workers, at {i}: {a} vs {e}"
-                );
+        let geometries = [
+            ([4, 4], [2, 2], [1, 1], [8, 32]),
+            ([4, 4], [2, 2], [1, 1], [16, 64]),
+            ([4, 8], [2, 4], [1, 2], [32, 128]),
+        ];
+        for (kernel, stride, padding, [hi, wi]) in geometries {
+            let spec = ConvSpec {
+                out_channels: 3,
+                kernel,
+                stride,
+                padding,
+            };
+            let (ho, wo) = (hi * stride[0], wi * stride[1]);
+            let s = LayerShape {
+                spec,
+                cin: 4,
+                hi,
+                wi,
+                ho,
+                wo,
+            };
+            let (x, w, b) = (
+                noise(s.cin * s.hi * s.wi, 1),
+                noise(s.weight_len(), 2),
+                noise(3, 3),
+            );
+            let want = deconv(&s, &x, &w, &b);
+            let plan = DeconvPlan::new(&s).with_gather(false);
+            assert!(plan.uses_winograd(), "{s:?}");
+            for plan in [plan.clone(), plan.without_winograd()] {
+                let mut xp = vec![0.0; plan.padded_len()];
+                plan.pad_in(&x, 0, &mut xp);
+                let mut wt = vec![0.0; plan.packed_len()];
+                plan.pack_weights(&w, &mut wt);
+                for workers in [1, 2, 3, 5] {
+                    let mut tmp = vec![f32::NAN; plan.tmp_len(workers)];
+                    let mut y = vec![f32::NAN; want.len()];
+                    plan.forward(&xp, &wt, &b, false, &mut tmp, &mut y, Par::rayon(workers));
+                    for (i, (a, e)) in y.iter().zip(&want).enumerate() {
+                        assert!(
+                            (a - e).abs() <= 1e-5 * (1.0 + e.abs()),
+                            "{hi}x{wi}, winograd {}, {workers} workers, at {i}: {a} vs {e}",
+                            plan.uses_winograd()
+                        );
+                    }
+                }
             }
         }
     }
