@@ -4,7 +4,9 @@ use crate::GeomError;
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
+mod bins;
 mod cone;
+use bins::{Bins, settle};
 use cone::Cone;
 
 /// Number of planes in a point map.
@@ -129,6 +131,10 @@ pub struct Projector {
     phi_max: f64,
     /// The accepted azimuths as a cone, where they span under 180 degrees: see [`Cone`].
     cone: Option<Cone>,
+    /// The column and row edges (`bins`): eq. (1) without the trigonometry where a point is clear of them. The
+    /// columns' only where the cone exists (the tangent from the field's middle is then finite inside it).
+    col_bins: Option<(Bins, (f64, f64))>,
+    row_bins: Option<Bins>,
 }
 
 fn invalid(field: &'static str, reason: impl Into<String>) -> GeomError {
@@ -194,6 +200,7 @@ impl Projector {
         }
         let theta_max = amax.to_radians();
         let theta_lo = theta_max - c.cols as f64 * c.delta_theta_deg.to_radians();
+        let (c_dt, c_dp) = (c.delta_theta_deg.to_radians(), c.delta_phi_deg.to_radians());
         Ok(Self {
             config,
             inv_dt: 1.0 / c.delta_theta_deg.to_radians(),
@@ -201,6 +208,12 @@ impl Projector {
             theta_max,
             phi_max: emax.to_radians(),
             cone: Cone::new(theta_lo, theta_max),
+            col_bins: Cone::new(theta_lo, theta_max).and_then(|_| {
+                let mid = (theta_lo + theta_max) / 2.0;
+                let (s, c) = mid.sin_cos();
+                Bins::new(theta_max, c_dt, config.cols, mid).map(|b| (b, (c, s)))
+            }),
+            row_bins: Bins::new(emax.to_radians(), c_dp, config.rows, 0.0),
         })
     }
 
@@ -225,28 +238,54 @@ impl Projector {
     }
 
     /// The cell `(row, col)` of eq. (1) for a point, or why it has none.
+    #[inline(always)]
     pub fn cell(&self, x: f64, y: f64, z: f64) -> Result<(usize, usize), Outside> {
         if !(x.is_finite() && y.is_finite() && z.is_finite()) {
             return Err(Outside::NonFinite);
         }
-        let range = (x * x + y * y + z * z).sqrt();
-        if range == 0.0 {
+        let range2 = x * x + y * y + z * z;
+        if range2 == 0.0 {
             return Err(Outside::Origin);
         }
         if self.cone.is_some_and(|c| c.surely_outside(x, y)) {
             return Err(Outside::Azimuth);
         }
-        let theta = y.atan2(x);
-        let phi = (z / range).asin();
-        let c = ((self.theta_max - theta) * self.inv_dt).floor();
+        let col = self.col_bins.as_ref().and_then(|(bins, (c, s))| {
+            // tan of the azimuth from the field's middle.
+            let t = (c * y - s * x) / (c * x + s * y);
+            settle(bins.bin(x, y, t), Outside::Azimuth)
+        });
+        let c = match col {
+            Some(c) => c?,
+            None => self.col_by_formula(x, y)?,
+        };
+        let row = self.row_bins.as_ref().and_then(|bins| {
+            let h = (x * x + y * y).sqrt();
+            settle(bins.bin(h, z, z / h), Outside::Elevation)
+        });
+        let r = match row {
+            Some(r) => r?,
+            None => self.row_by_formula(z, range2.sqrt())?,
+        };
+        Ok((r, c))
+    }
+
+    /// Eq. (1)'s column: `floor((theta_max - atan2(y, x)) / delta_theta)`.
+    fn col_by_formula(&self, x: f64, y: f64) -> Result<usize, Outside> {
+        let c = ((self.theta_max - y.atan2(x)) * self.inv_dt).floor();
         if !(c >= 0.0 && c < self.cols() as f64) {
             return Err(Outside::Azimuth);
         }
-        let r = ((self.phi_max - phi) * self.inv_dp).floor();
+        Ok(c as usize)
+    }
+
+    /// Eq. (1)'s row: `floor((phi_max - asin(z / range)) / delta_phi)`.
+    fn row_by_formula(&self, z: f64, range: f64) -> Result<usize, Outside> {
+        let r = ((self.phi_max - (z / range).asin()) * self.inv_dp).floor();
         if !(r >= 0.0 && r < self.rows() as f64) {
             return Err(Outside::Elevation);
         }
-        Ok((r as usize, c as usize))
+        Ok(r as usize)
     }
 
     /// Projects `points` (x, y, z, intensity) into `out`, a `PLANES x rows x cols` buffer (see [`Plane`]).

@@ -197,3 +197,49 @@ proptest! {
         prop_assert_eq!(with.cell(x, y, z), without.cell(x, y, z));
     }
 }
+
+/// Eq. (1) by its formula alone: no cone, no edge test.
+fn by_formula(p: &Projector, x: f64, y: f64, z: f64) -> Result<(usize, usize), Outside> {
+    let range = (x * x + y * y + z * z).sqrt();
+    if range == 0.0 {
+        return Err(Outside::Origin);
+    }
+    let c = p.col_by_formula(x, y)?;
+    Ok((p.row_by_formula(z, range)?, c))
+}
+
+proptest! {
+    /// The edge test (`bins`) never changes an answer: the cell equals eq. (1)'s formula for points anywhere and
+    /// for points within a hair of any column edge and any row edge, on several fields of view.
+    #[test]
+    fn edge_test_agrees_with_eq1(
+        fov in prop_oneof![Just([-45.0, 45.0]), Just([-30.0, 60.0]), Just([-100.0, -20.0]), Just([-89.0, 90.0]),
+                           Just([-180.0, 180.0])],
+        range in 0.5..120.0f64, col_edge in 0usize..=512, row_edge in 0usize..=64, on_edge in 0usize..4,
+        offset in prop_oneof![-1e-6..1e-6f64, -1e-9..1e-9f64, -1e-13..1e-13f64],
+        any_theta in -3.2..3.2f64, any_phi in -0.6..0.2f64,
+    ) {
+        let cols = 512;
+        let c = ProjectorConfig {
+            delta_theta_deg: (fov[1] - fov[0]) / cols as f64,
+            azimuth_fov_deg: fov,
+            cols,
+            ..ProjectorConfig::default()
+        };
+        let p = Projector::new(c).unwrap();
+        // The columns' table needs the field within 89 degrees of its middle.
+        prop_assert_eq!(p.col_bins.is_some(), fov[1] - fov[0] <= 178.0);
+        prop_assert!(p.row_bins.is_some());
+        let col_at = p.theta_max - col_edge as f64 * c.delta_theta_deg.to_radians() + offset;
+        let row_at = c.elevation_range_deg[1].to_radians() - row_edge as f64 * c.delta_phi_deg.to_radians() + offset;
+        let (theta, phi) = match on_edge {
+            0 => (col_at, any_phi),
+            1 => (any_theta, row_at),
+            2 => (col_at, row_at),
+            _ => (any_theta, any_phi),
+        };
+        let (h, z) = (range * phi.cos(), range * phi.sin());
+        let (x, y) = (h * theta.cos(), h * theta.sin());
+        prop_assert_eq!(p.cell(x, y, z), by_formula(&p, x, y, z));
+    }
+}
