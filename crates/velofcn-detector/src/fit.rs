@@ -143,6 +143,9 @@ pub(crate) struct PointFitter {
     edge: Vec<bool>,
     along: Vec<f64>,
     across: Vec<f64>,
+    /// The points the heading search looks at, coordinate-major (`closeness`).
+    xs: Vec<f64>,
+    ys: Vec<f64>,
     /// The margin points beyond one face, sorted (for the gap cut).
     tail: Vec<f64>,
     /// The last pass's span: see [`PointFitter::span`].
@@ -211,6 +214,8 @@ impl PointFitter {
             edge,
             along,
             across,
+            xs,
+            ys,
             tail,
             span,
             ..
@@ -227,7 +232,13 @@ impl PointFitter {
         let steps = (cfg.yaw_range_deg / cfg.yaw_step_deg).floor() as i64;
         // The search looks at every `stride`-th point: at most `search_points` of them.
         let stride = local.len().div_ceil(cfg.search_points);
-        let yaw = search_heading(local, stride, b.yaw, cfg.yaw_step_deg.to_radians(), steps);
+        xs.clear();
+        ys.clear();
+        for &[x, y] in local.iter().step_by(stride) {
+            xs.push(x);
+            ys.push(y);
+        }
+        let yaw = search_heading(xs, ys, b.yaw, cfg.yaw_step_deg.to_radians(), steps);
         let (s, c) = yaw.sin_cos();
         along.clear();
         across.clear();
@@ -320,13 +331,14 @@ fn for_each_gathered(
     );
 }
 
-/// The heading `yaw0 + k * step`, `|k| <= steps`, of least closeness cost: first over every third `k`, then
-/// over the two steps either side of the best of those (the cost varies little over a few steps, and this looks
-/// at about 3x fewer headings). On equal cost the heading nearest `yaw0` wins.
-fn search_heading(local: &[[f64; 2]], stride: usize, yaw0: f64, step: f64, steps: i64) -> f64 {
+/// The heading `yaw0 + k * step`, `|k| <= steps`, of least closeness cost of the points `(xs[i], ys[i])`: first
+/// over every third `k`, then over the two steps either side of the best of those (the cost varies little over a
+/// few steps, and this looks at about 3x fewer headings). On equal cost the heading nearest `yaw0` wins.
+fn search_heading(xs: &[f64], ys: &[f64], yaw0: f64, step: f64, steps: i64) -> f64 {
+    let avx2 = crate::index::has_avx2();
     let mut best = (f64::INFINITY, 0i64);
     let try_k = |k: i64, best: &mut (f64, i64)| {
-        let cost = closeness(local, stride, yaw0 + k as f64 * step);
+        let cost = closeness(avx2, xs, ys, yaw0 + k as f64 * step);
         if cost < best.0 || (cost == best.0 && k.abs() < best.1.abs()) {
             *best = (cost, k);
         }
@@ -341,24 +353,6 @@ fn search_heading(local: &[[f64; 2]], stride: usize, yaw0: f64, step: f64, steps
         }
     }
     yaw0 + best.1 as f64 * step
-}
-
-/// The L-shape closeness cost of every `stride`-th BEV point (relative to any origin) under heading `yaw`.
-fn closeness(local: &[[f64; 2]], stride: usize, yaw: f64) -> f64 {
-    let (s, c) = yaw.sin_cos();
-    let (mut a0, mut a1, mut b0, mut b1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
-    for &[dx, dy] in local.iter().step_by(stride) {
-        let (a, b) = (c * dx + s * dy, -s * dx + c * dy);
-        (a0, a1, b0, b1) = (a0.min(a), a1.max(a), b0.min(b), b1.max(b));
-    }
-    local
-        .iter()
-        .step_by(stride)
-        .map(|&[dx, dy]| {
-            let (a, b) = (c * dx + s * dy, -s * dx + c * dy);
-            (a - a0).min(a1 - a).min((b - b0).min(b1 - b))
-        })
-        .sum()
 }
 
 /// The range `[lo, hi]` of `v` (coordinates along one axis, the box centred at 0 with half-size `half`, the
@@ -427,6 +421,9 @@ fn face_shift(lo: f64, hi: f64, sensor: f64, size: f64, full_span: f64, cut: [bo
         0.0
     }
 }
+
+mod closeness;
+use closeness::closeness;
 
 #[cfg(test)]
 mod tests;

@@ -79,6 +79,7 @@ pub fn neighbour_counts_naive(vecs: &[[f64; CODE]], delta: f64) -> Vec<u32> {
 }
 
 mod kernel;
+pub(crate) use kernel::has_avx2;
 mod query;
 
 use kernel::{Block, LANES};

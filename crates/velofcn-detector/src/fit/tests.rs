@@ -268,8 +268,10 @@ proptest! {
             l.push([c * t, s * t]);
             l.push([-s * t * 0.5, c * t * 0.5]);
         }
-        prop_assert!(closeness(&l, 1, yaw) < 1e-9);
-        let q = closeness(&l, 1, yaw + 0.3);
-        prop_assert!((closeness(&l, 1, yaw + 0.3 + std::f64::consts::FRAC_PI_2) - q).abs() < 1e-9 * (1.0 + q));
+        let (xs, ys): (Vec<f64>, Vec<f64>) = l.iter().map(|p| (p[0], p[1])).unzip();
+        let cost = |yaw: f64| closeness(false, &xs, &ys, yaw);
+        prop_assert!(cost(yaw) < 1e-9);
+        let q = cost(yaw + 0.3);
+        prop_assert!((cost(yaw + 0.3 + std::f64::consts::FRAC_PI_2) - q).abs() < 1e-9 * (1.0 + q));
     }
 }
