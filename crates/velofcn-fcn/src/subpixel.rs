@@ -45,6 +45,16 @@ struct Phase {
     taps: Vec<Tap>,
 }
 
+/// The read-only operands of one forward: the zero-bordered input, the packed weights, the bias, and whether a
+/// ReLU follows.
+#[derive(Clone, Copy)]
+struct Operands<'a> {
+    xp: &'a [f32],
+    wt: &'a [f32],
+    b: &'a [f32],
+    relu: bool,
+}
+
 /// Precomputed plan of one transposed convolution for one image size.
 #[derive(Clone, Debug)]
 pub struct DeconvPlan {
@@ -359,7 +369,6 @@ impl DeconvPlan {
         yb: &mut [f32],
         par: Par,
     ) {
-        use rayon::prelude::*;
         let plane = self.ho * self.wo;
         assert_eq!(xp.len(), self.padded_len());
         assert_eq!(wt.len(), self.packed_len());
@@ -367,44 +376,58 @@ impl DeconvPlan {
         assert_eq!(b.len(), self.cout);
         let out = OutPtr::new(ya, yb, plane);
         let out = &out;
+        let op = Operands { xp, wt, b, relu };
         if self.gather {
-            self.forward_gather(xp, wt, b, relu, tmp, out, par);
+            self.forward_gather(op, tmp, out, par);
             return;
         }
         if !self.wino.is_empty() {
-            self.forward_winograd(xp, wt, b, relu, tmp, out, par);
+            self.forward_winograd(op, tmp, out, par);
             return;
         }
-        let wslot = self.worker_slot();
-        let workers = par.degree().clamp(1, (tmp.len() / wslot.max(1)).max(1));
         let max_qy = self.phases.iter().map(|p| p.qy).max().unwrap_or(0);
-        // Worker `w` takes the phase rows `share(w)..share(w + 1)`: equal shares (whole blocks of
-        // `block_rows` would give one worker 21 of deconv6b's 32 rows and the other 11), disjoint, which is the
-        // contract of `row_block`'s writes through `out`. Each share runs in equal blocks of at most
-        // `block_rows`.
-        let share = |w: usize| w * max_qy / workers;
-        let work = |(w, t): (usize, &mut [f32])| {
-            let (q_lo, q_hi) = (share(w), share(w + 1));
-            let len = q_hi - q_lo;
-            if len == 0 {
-                return;
+        let wslot = self.worker_slot();
+        for_each_share(max_qy, self.block_rows(), wslot, tmp, par, |q0, n, t| {
+            for &(lo, hi) in &self.by_ry {
+                self.row_block(&self.phases[lo..hi], q0, n, op, t, out);
             }
-            let rows = len.div_ceil(len.div_ceil(self.block_rows()));
-            for q0 in (q_lo..q_hi).step_by(rows) {
-                let n = rows.min(q_hi - q0);
-                for &(lo, hi) in &self.by_ry {
-                    self.row_block(&self.phases[lo..hi], q0, n, xp, wt, b, relu, t, out);
-                }
-            }
-        };
-        if workers > 1 {
-            tmp.par_chunks_mut(wslot)
-                .take(workers)
-                .enumerate()
-                .for_each(work);
-        } else {
-            work((0, &mut tmp[..wslot]));
+        });
+    }
+}
+
+/// Splits rows `0..total` into equal shares, one per worker (at most `par`'s degree, and as many as `tmp` has
+/// slots of `wslot` floats for), cuts each share into equal blocks of at most `block` rows, and calls
+/// `f(first, rows, slot)` for each block on its worker, with the worker's own slot of `tmp`. Equal shares, not
+/// whole blocks of `block` (which would give one worker 21 of deconv6b's 32 rows and the other 11); the shares
+/// are disjoint, which is the contract of the forwards' writes through `OutPtr`.
+fn for_each_share(
+    total: usize,
+    block: usize,
+    wslot: usize,
+    tmp: &mut [f32],
+    par: Par,
+    f: impl Fn(usize, usize, &mut [f32]) + Sync,
+) {
+    use rayon::prelude::*;
+    let workers = par.degree().clamp(1, (tmp.len() / wslot.max(1)).max(1));
+    let share = |w: usize| w * total / workers;
+    let work = |(w, t): (usize, &mut [f32])| {
+        let (lo, hi) = (share(w), share(w + 1));
+        if hi == lo {
+            return;
         }
+        let rows = (hi - lo).div_ceil((hi - lo).div_ceil(block.max(1)));
+        for first in (lo..hi).step_by(rows) {
+            f(first, rows.min(hi - first), &mut *t);
+        }
+    };
+    if workers > 1 {
+        tmp.par_chunks_mut(wslot)
+            .take(workers)
+            .enumerate()
+            .for_each(work);
+    } else {
+        work((0, &mut tmp[..wslot]));
     }
 }
 

@@ -1,7 +1,7 @@
 //! One block of phase rows of [`DeconvPlan::forward_pair`]'s tap-GEMM form: the GEMMs of the block's phases
 //! into the worker's scratch, then their scatter (or interleave) into the output with bias and ReLU.
 
-use super::{DeconvPlan, OutPtr, Phase};
+use super::{DeconvPlan, Operands, OutPtr, Phase};
 use crate::gemm::{gemm, rm, rm_mut, strided};
 use crate::simd::{act, interleave_up_to_4};
 use faer::Par;
@@ -9,19 +9,16 @@ use faer::Par;
 impl DeconvPlan {
     /// Rows `q0..q0 + rows` of the phases of one row phase (`phs`, column phases ascending): their GEMMs, each
     /// into its own slot of `t`, then the scatter into the output with bias and ReLU.
-    #[allow(clippy::too_many_arguments)]
     pub(super) fn row_block(
         &self,
         phs: &[Phase],
         q0: usize,
         rows: usize,
-        xp: &[f32],
-        wt: &[f32],
-        b: &[f32],
-        relu: bool,
+        op: Operands<'_>,
         t: &mut [f32],
         out: &OutPtr<'_>,
     ) {
+        let Operands { xp, wt, b, relu } = op;
         let slot = self.slot();
         let Some(first) = phs.first() else { return };
         if q0 >= first.qy {

@@ -7,7 +7,7 @@
 //! pixel `(qy*sh + ry, qx*sw + rx)` of channel `co` is `b[co] + sum` over the taps `t` of its phase of
 //! `col[(t, co), x_start(t) + qy*wp + qx]` (the sub-pixel decomposition, read back from `col`).
 
-use super::{DeconvPlan, OutPtr};
+use super::{DeconvPlan, Operands, OutPtr};
 use crate::gemm::{gemm, rm, rm_mut};
 use crate::simd::{act, add_assign, interleave_up_to_4};
 use faer::Par;
@@ -32,17 +32,14 @@ impl DeconvPlan {
     }
 
     /// The gather form of [`DeconvPlan::forward`]; `tmp` holds at least [`DeconvPlan::gather_len`] floats.
-    #[allow(clippy::too_many_arguments)]
     pub(super) fn forward_gather(
         &self,
-        xp: &[f32],
-        wt: &[f32],
-        b: &[f32],
-        relu: bool,
+        op: Operands<'_>,
         tmp: &mut [f32],
         out: &OutPtr<'_>,
         par: Par,
     ) {
+        let Operands { xp, wt, b, relu } = op;
         let n = self.hp * self.wp;
         let m = self.kk * self.cout;
         let col = &mut tmp[..m * n];

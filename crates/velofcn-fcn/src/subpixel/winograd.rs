@@ -15,7 +15,7 @@
 //! tile. The transforms are additions of whole rows; the GEMMs do 3/4 of the direct form's multiply-adds.
 //! Rounding differs from the direct sum by a few ulps of the operands (the differences `d0 - d1`).
 
-use super::{DeconvPlan, OutPtr};
+use super::{DeconvPlan, Operands, OutPtr, for_each_share};
 use crate::gemm::{gemm, rm, rm_mut, strided};
 use crate::simd::{act, add_assign, interleave_up_to_4};
 use faer::Par;
@@ -42,6 +42,8 @@ pub(super) struct WinoGroup {
 /// One row phase in Winograd form.
 #[derive(Clone, Debug)]
 pub(super) struct WinoRow {
+    /// Index of the row phase's first phase in the plan's phases.
+    first: usize,
     /// Padded row read by the `Wa` taps for phase row 0.
     r0: usize,
     groups: Vec<WinoGroup>,
@@ -105,7 +107,11 @@ impl DeconvPlan {
             if used != phs.iter().map(|p| p.taps.len()).sum::<usize>() {
                 return Vec::new();
             }
-            rows.push(WinoRow { r0, groups });
+            rows.push(WinoRow {
+                first: lo,
+                r0,
+                groups,
+            });
         }
         rows
     }
@@ -148,64 +154,44 @@ impl DeconvPlan {
         }
     }
 
-    /// [`DeconvPlan::forward_pair`]'s blocks in Winograd form: worker `w` takes tile rows
-    /// `share(w)..share(w + 1)` of every row phase (disjoint phase rows, the contract of the writes through `out`).
-    #[allow(clippy::too_many_arguments)]
+    /// [`DeconvPlan::forward_pair`]'s blocks in Winograd form: each worker takes an equal share of the tile rows
+    /// of every row phase (`for_each_share`: disjoint phase rows, the contract of the writes through `out`).
     pub(super) fn forward_winograd(
         &self,
-        xp: &[f32],
-        wt: &[f32],
-        b: &[f32],
-        relu: bool,
+        op: Operands<'_>,
         tmp: &mut [f32],
         out: &OutPtr<'_>,
         par: Par,
     ) {
-        use rayon::prelude::*;
-        let wslot = self.wino_worker_slot();
-        let workers = par.degree().clamp(1, (tmp.len() / wslot.max(1)).max(1));
         let tiles = self.phases.iter().map(|p| p.qy).max().unwrap_or(0) / 2;
-        let share = |w: usize| w * tiles / workers;
-        let work = |(w, t): (usize, &mut [f32])| {
-            let (lo, hi) = (share(w), share(w + 1));
-            if hi == lo {
-                return;
-            }
-            let rows = (hi - lo).div_ceil((hi - lo).div_ceil(self.wino_tile_rows()));
-            for i0 in (lo..hi).step_by(rows) {
-                let nt = rows.min(hi - i0);
-                for (row, &(plo, _)) in self.wino.iter().zip(&self.by_ry) {
-                    self.wino_block(row, plo, i0, nt, xp, wt, b, relu, t, out);
+        let wslot = self.wino_worker_slot();
+        for_each_share(
+            tiles,
+            self.wino_tile_rows(),
+            wslot,
+            tmp,
+            par,
+            |i0, nt, t| {
+                for row in &self.wino {
+                    self.wino_block(row, i0, nt, op, t, out);
                 }
-            }
-        };
-        if workers > 1 {
-            tmp.par_chunks_mut(wslot)
-                .take(workers)
-                .enumerate()
-                .for_each(work);
-        } else {
-            work((0, &mut tmp[..wslot]));
-        }
+            },
+        );
     }
 
-    /// Tile rows `i0..i0 + nt` of one row phase (its phases start at `self.phases[plo]`).
-    #[allow(clippy::too_many_arguments)]
+    /// Tile rows `i0..i0 + nt` of one row phase.
     fn wino_block(
         &self,
         row: &WinoRow,
-        plo: usize,
         i0: usize,
         nt: usize,
-        xp: &[f32],
-        wt: &[f32],
-        b: &[f32],
-        relu: bool,
+        op: Operands<'_>,
         t: &mut [f32],
         out: &OutPtr<'_>,
     ) {
+        let Operands { xp, wt, b, relu } = op;
         let (cin, cout, wp) = (self.cin, self.cout, self.wp);
-        let first = &self.phases[plo];
+        let first = &self.phases[row.first];
         // Row phases may differ in length (odd `ho`): this one has `qy / 2` tile rows.
         let nt = nt.min((first.qy / 2).saturating_sub(i0));
         if nt == 0 {

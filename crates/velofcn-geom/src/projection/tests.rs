@@ -165,6 +165,16 @@ proptest! {
     }
 }
 
+/// The default config with 512 columns over the azimuth field `fov` (degrees).
+fn with_fov(fov: [f64; 2]) -> ProjectorConfig {
+    ProjectorConfig {
+        delta_theta_deg: (fov[1] - fov[0]) / 512.0,
+        azimuth_fov_deg: fov,
+        cols: 512,
+        ..ProjectorConfig::default()
+    }
+}
+
 proptest! {
     /// The atan2-free azimuth pre-check never changes an answer: the projector with it agrees with the same
     /// projector without it, for points anywhere and points within a hair of the first and last accepted azimuth.
@@ -176,13 +186,7 @@ proptest! {
         offset in prop_oneof![-1e-6..1e-6f64, -1e-8..1e-8f64, -1e-12..1e-12f64],
         any_theta in -3.2..3.2f64,
     ) {
-        let cols = 512;
-        let c = ProjectorConfig {
-            delta_theta_deg: (fov[1] - fov[0]) / cols as f64,
-            azimuth_fov_deg: fov,
-            cols,
-            ..ProjectorConfig::default()
-        };
+        let (cols, c) = (512, with_fov(fov));
         let with = Projector::new(c).unwrap();
         prop_assert_eq!(with.cone.is_some(), fov[1] - fov[0] < 180.0);
         let mut without = with.clone();
@@ -219,13 +223,7 @@ proptest! {
         offset in prop_oneof![-1e-6..1e-6f64, -1e-9..1e-9f64, -1e-13..1e-13f64],
         any_theta in -3.2..3.2f64, any_phi in -0.6..0.2f64,
     ) {
-        let cols = 512;
-        let c = ProjectorConfig {
-            delta_theta_deg: (fov[1] - fov[0]) / cols as f64,
-            azimuth_fov_deg: fov,
-            cols,
-            ..ProjectorConfig::default()
-        };
+        let c = with_fov(fov);
         let p = Projector::new(c).unwrap();
         // The columns' table needs the field within 89 degrees of its middle.
         prop_assert_eq!(p.col_bins.is_some(), fov[1] - fov[0] <= 178.0);
