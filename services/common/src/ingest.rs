@@ -13,6 +13,7 @@ use velofcn_msgs::{FrameHeader, POINT_MAP_PLANES, Stage};
 use velofcn_source::Source;
 use velofcn_trace::monotonic_ns;
 
+use crate::credit::Credit;
 use crate::ports::MapOutput;
 use crate::runtime::StageEnv;
 use crate::stage::{InCounts, InFrame, Input, Next, Task, Verdict, serve};
@@ -52,6 +53,8 @@ pub struct Scans {
     seq: u64,
     frames: u64,
     dims: (u32, u32),
+    /// An unpaced file source's flow control (`credit`); `None` for a paced or self-paced source.
+    credit: Option<Credit>,
 }
 
 impl Scans {
@@ -67,7 +70,17 @@ impl Scans {
             seq: 0,
             frames: c.source.frames,
             dims: (c.projection.rows as u32, c.projection.cols as u32),
+            credit: None,
         })
+    }
+
+    /// With `[source] rate_hz = 0` and a source without a pace of its own (the simulator, KITTI), holds each
+    /// map back until detect is at most [`crate::credit::AHEAD`] maps behind (see [`crate::credit`]).
+    pub fn with_credit(mut self, bus: &Bus, c: &PipelineConfig) -> Result<Self> {
+        if self.source.paced() && self.period.is_none() {
+            self.credit = Some(Credit::open(bus, c)?);
+        }
+        Ok(self)
     }
 
     /// Sleeps until the next frame is due, waking early on Ctrl-C; a source that is behind
@@ -98,6 +111,9 @@ impl Input for Scans {
         if let Some(p) = self.period {
             self.pace(env);
             self.next_tick += p;
+        }
+        if let Some(credit) = &mut self.credit {
+            credit.wait(self.seq, || env.stopping())?;
         }
         self.read()
     }
@@ -157,7 +173,10 @@ publishes it in place on velofcn/point_map.";
 
 /// `velofcn-ingest`'s main.
 pub fn main() -> Result<()> {
-    let open = |bus: &Bus, c: &PipelineConfig| Ok((Scans::open(c)?, MapOutput::point_map(bus, c)?));
+    let open = |bus: &Bus, c: &PipelineConfig| {
+        let scans = Scans::open(c)?.with_credit(bus, c)?;
+        Ok((scans, MapOutput::point_map(bus, c)?))
+    };
     serve(
         "velofcn-ingest",
         ABOUT,

@@ -16,6 +16,7 @@
 //! | [`detect::Detect`] | `velofcn/box_map` joined with its point map by sequence number | `velofcn/detections`, `velofcn/tracks` |
 #![warn(missing_docs)]
 
+pub mod credit;
 pub mod detect;
 pub mod infer;
 pub mod ingest;
