@@ -83,6 +83,29 @@ pub(crate) fn interleave_up_to_4<'a>(
     true
 }
 
+/// [`interleave_up_to_4`], and for any other phase count `s` a plain strided loop: `dst[j*s + r] =
+/// act(src(r)[j] + bias)`.
+///
+/// # Panics
+/// When a source is shorter than `dst.len() / s`.
+#[inline]
+pub(crate) fn interleave_phases<'a>(
+    s: usize,
+    src: impl Fn(usize) -> &'a [f32],
+    bias: f32,
+    relu: bool,
+    dst: &mut [f32],
+) {
+    if interleave_up_to_4(s, &src, bias, relu, dst) {
+        return;
+    }
+    for r in 0..s {
+        for (o, &v) in dst[r..].iter_mut().step_by(s).zip(src(r)) {
+            *o = act(v + bias, relu);
+        }
+    }
+}
+
 #[inline(always)]
 fn interleave_body<const S: usize>(src: [&[f32]; S], bias: f32, relu: bool, dst: &mut [f32]) {
     let q = dst.len() / S;

@@ -201,14 +201,15 @@ impl Projector {
         let theta_max = amax.to_radians();
         let theta_lo = theta_max - c.cols as f64 * c.delta_theta_deg.to_radians();
         let (c_dt, c_dp) = (c.delta_theta_deg.to_radians(), c.delta_phi_deg.to_radians());
+        let cone = Cone::new(theta_lo, theta_max);
         Ok(Self {
             config,
-            inv_dt: 1.0 / c.delta_theta_deg.to_radians(),
-            inv_dp: 1.0 / c.delta_phi_deg.to_radians(),
+            inv_dt: 1.0 / c_dt,
+            inv_dp: 1.0 / c_dp,
             theta_max,
             phi_max: emax.to_radians(),
-            cone: Cone::new(theta_lo, theta_max),
-            col_bins: Cone::new(theta_lo, theta_max).and_then(|_| {
+            cone,
+            col_bins: cone.and_then(|_| {
                 let mid = (theta_lo + theta_max) / 2.0;
                 let (s, c) = mid.sin_cos();
                 Bins::new(theta_max, c_dt, config.cols, mid).map(|b| (b, (c, s)))
@@ -243,7 +244,8 @@ impl Projector {
         if !(x.is_finite() && y.is_finite() && z.is_finite()) {
             return Err(Outside::NonFinite);
         }
-        let range2 = x * x + y * y + z * z;
+        let h2 = x * x + y * y;
+        let range2 = h2 + z * z;
         if range2 == 0.0 {
             return Err(Outside::Origin);
         }
@@ -260,7 +262,7 @@ impl Projector {
             None => self.col_by_formula(x, y)?,
         };
         let row = self.row_bins.as_ref().and_then(|bins| {
-            let h = (x * x + y * y).sqrt();
+            let h = h2.sqrt();
             settle(bins.bin(h, z, z / h), Outside::Elevation)
         });
         let r = match row {

@@ -3,7 +3,7 @@
 
 use super::{DeconvPlan, Operands, OutPtr, Phase};
 use crate::gemm::{gemm, rm, rm_mut, strided};
-use crate::simd::{act, interleave_up_to_4};
+use crate::simd::{act, interleave_phases};
 use faer::Par;
 
 impl DeconvPlan {
@@ -70,13 +70,7 @@ impl DeconvPlan {
                 // `qy`), and `dst` is dropped before the next row is taken.
                 let dst = unsafe { out.row(co, (qy * self.sh + first.ry) * self.wo, self.wo) };
                 let src = |rx: usize| &t[rx * slot + off..rx * slot + off + qx];
-                if !interleave_up_to_4(self.sw, src, bias, relu, dst) {
-                    for rx in 0..self.sw {
-                        for (o, &v) in dst[rx..].iter_mut().step_by(self.sw).zip(src(rx)) {
-                            *o = act(v + bias, relu);
-                        }
-                    }
-                }
+                interleave_phases(self.sw, src, bias, relu, dst);
             }
         }
     }

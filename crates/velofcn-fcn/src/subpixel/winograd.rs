@@ -17,7 +17,7 @@
 
 use super::{DeconvPlan, Operands, OutPtr, for_each_share};
 use crate::gemm::{gemm, rm, rm_mut, strided};
-use crate::simd::{act, add_assign, interleave_up_to_4};
+use crate::simd::{add_assign, interleave_phases};
 use faer::Par;
 
 /// Target width (wide-grid columns) of one GEMM of a block.
@@ -260,13 +260,7 @@ impl DeconvPlan {
                     // own tile rows), and `dst` is dropped before the next row is taken.
                     let dst = unsafe { out.row(co, (qy * self.sh + first.ry) * self.wo, self.wo) };
                     let src = |rx: usize| &mh[rx * cout * nv + off..][..qx];
-                    if !interleave_up_to_4(self.sw, src, bias, relu, dst) {
-                        for rx in 0..self.sw {
-                            for (o, &y) in dst[rx..].iter_mut().step_by(self.sw).zip(src(rx)) {
-                                *o = act(y + bias, relu);
-                            }
-                        }
-                    }
+                    interleave_phases(self.sw, src, bias, relu, dst);
                 }
             }
         }
