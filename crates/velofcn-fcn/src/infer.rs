@@ -2,7 +2,7 @@
 
 use crate::config::{BOX_CHANNELS, FcnConfig, HEADING_CHANNELS, LayerId, OBJ_CHANNELS};
 use crate::error::{Result, check_lens};
-use crate::layers::{softmax_channels, softmax2_in_place};
+use crate::layers::{softmax2_from_diff, softmax2_in_place};
 use crate::model::Fcn;
 use crate::net::Forward;
 use faer::Par;
@@ -29,8 +29,8 @@ impl InferenceContext {
     /// Allocates everything for inputs of shape `[batch, 2, h, w]`. Errors when the config does not fit `h x w`
     /// (see [`FcnConfig::shapes`]) or `batch == 0`.
     pub fn new(config: &FcnConfig, batch: usize, h: usize, w: usize) -> Result<Self> {
-        let fwd = Forward::new(config, batch, h, w)?;
-        let probs = vec![0.0; fwd.acts[LayerId::Deconv6a.index()].len()];
+        let fwd = Forward::for_inference(config, batch, h, w, true)?;
+        let probs = vec![0.0; OBJ_CHANNELS * fwd.acts[LayerId::Deconv6a.index()].len()];
         Ok(Self { fwd, probs })
     }
 
@@ -119,10 +119,54 @@ fn softmax_heading(boxes: &mut [f32], batch: usize) {
     }
 }
 
-/// Softmax over the 2 objectness channels of each image of a `[batch, 2, h, w]` buffer.
-fn softmax_batch(logits: &[f32], batch: usize, probs: &mut [f32]) {
-    let per = logits.len() / batch;
-    for (l, p) in logits.chunks_exact(per).zip(probs.chunks_exact_mut(per)) {
-        softmax_channels(l, OBJ_CHANNELS, p);
+/// The objectness softmax `[batch, 2, h, w]` of each image of deconv6a's logit differences `[batch, 1, h, w]`.
+fn softmax_batch(diff: &[f32], batch: usize, probs: &mut [f32]) {
+    let per = diff.len() / batch;
+    for (d, p) in diff
+        .chunks_exact(per)
+        .zip(probs.chunks_exact_mut(OBJ_CHANNELS * per))
+    {
+        softmax2_from_diff(d, p);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::layers::softmax_channels;
+    use crate::reference::noise;
+
+    /// The objectness of inference (deconv6a as one logit difference) against the softmax of both logits, as
+    /// the training forward computes them; and a change of deconv6a's weights reaches a built context.
+    #[test]
+    fn objectness_from_the_logit_difference_equals_the_softmax_of_both_logits() {
+        let (h, w) = (32, 128);
+        let mut fcn = Fcn::init(FcnConfig::default(), 3).unwrap();
+        let input: Vec<f32> = noise(2 * h * w, 5).iter().map(|v| 40.0 * v).collect();
+        let mut ctx = InferenceContext::new(fcn.config(), 1, h, w).unwrap();
+        for round in 0..2 {
+            let mut train = Forward::new(fcn.config(), 1, h, w).unwrap();
+            train.run(&fcn, &input, Par::Seq).unwrap();
+            let logits = &train.acts[LayerId::Deconv6a.index()];
+            assert_eq!(logits.len(), 2 * h * w);
+            let mut want = vec![0.0; 2 * h * w];
+            softmax_channels(logits, OBJ_CHANNELS, &mut want);
+            let got = ctx.forward(&fcn, &input, Par::Seq).unwrap().objectness;
+            let err = got
+                .iter()
+                .zip(&want)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f32::max);
+            // The difference sums the same products in another order: f32 rounding of the logits (|d| up to a
+            // few tens here), which moves a probability by at most a quarter of it.
+            assert!(err < 1e-5, "round {round}: max |error| {err}");
+            // Both classes occur, so the comparison covers either sign of the difference.
+            assert!(
+                want[h * w..].iter().any(|&p| p > 0.5) && want[h * w..].iter().any(|&p| p < 0.5)
+            );
+            let d6a = &mut fcn.layers_mut()[LayerId::Deconv6a.index()];
+            d6a.weight.iter_mut().step_by(3).for_each(|v| *v *= -2.0);
+            d6a.bias[1] += 0.25;
+        }
     }
 }

@@ -9,7 +9,7 @@
 
 use crate::config::{BOX_CHANNELS, FcnConfig, LayerId, OBJ_CHANNELS};
 use crate::error::{Result, check_lens};
-use crate::layers::{softmax_channels, softmax2_in_place};
+use crate::layers::{softmax2_from_diff, softmax2_in_place};
 use crate::model::Fcn;
 use crate::net::Forward;
 use crate::sparse::SparseDeconv;
@@ -48,7 +48,7 @@ impl std::fmt::Debug for SparseInferenceContext {
 impl SparseInferenceContext {
     /// Allocates everything for inputs of shape `[1, 2, h, w]`. Errors when the config does not fit `h x w`.
     pub fn new(config: &FcnConfig, h: usize, w: usize) -> Result<Self> {
-        let fwd = Forward::with_box_head(config, 1, h, w, false)?;
+        let fwd = Forward::for_inference(config, 1, h, w, false)?;
         let s5b = fwd.shapes[LayerId::Deconv5b.index()];
         let s6b = fwd.shapes[LayerId::Deconv6b.index()];
         Ok(Self {
@@ -108,11 +108,7 @@ impl SparseInferenceContext {
             ("boxes_out", boxes, boxes_out.len()),
         ])?;
         self.fwd.run(fcn, input, par)?;
-        softmax_channels(
-            &self.fwd.acts[LayerId::Deconv6a.index()],
-            OBJ_CHANNELS,
-            objectness_out,
-        );
+        softmax2_from_diff(&self.fwd.acts[LayerId::Deconv6a.index()], objectness_out);
         if self.packed_for != fcn.stamp() {
             self.d5b.pack(&fcn.layer(LayerId::Deconv5b).weight);
             self.d6b.pack(&fcn.layer(LayerId::Deconv6b).weight);

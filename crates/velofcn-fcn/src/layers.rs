@@ -161,12 +161,27 @@ pub fn softmax2_in_place(planes: &mut [f32]) {
     let p = planes.len() / 2;
     let (l0, l1) = planes.split_at_mut(p);
     for (a, b) in l0.iter_mut().zip(l1.iter_mut()) {
-        let d = *b - *a;
-        let e = exp_f32(-d.abs());
-        let hi = 1.0 / (1.0 + e);
-        let lo = e * hi;
-        let up = d >= 0.0;
-        (*a, *b) = if up { (lo, hi) } else { (hi, lo) };
+        (*a, *b) = softmax2(*b - *a);
+    }
+}
+
+/// The 2-way softmax `(p0, p1)` of logits whose difference is `d = l1 - l0`: the larger class gets
+/// `1 / (1 + e^-|d|)`, the other `e^-|d| / (1 + e^-|d|)`. A NaN `d` gives NaN.
+#[inline]
+fn softmax2(d: f32) -> (f32, f32) {
+    let e = exp_f32(-d.abs());
+    let hi = 1.0 / (1.0 + e);
+    let lo = e * hi;
+    if d >= 0.0 { (lo, hi) } else { (hi, lo) }
+}
+
+/// The 2-way softmax from the difference of the logits, `d = [p]` (channel 1's logit minus channel 0's) into
+/// `probs = [2, p]`: the same values as [`softmax_channels`] with `c = 2` on the logits themselves, up to the
+/// rounding of the difference.
+pub fn softmax2_from_diff(d: &[f32], probs: &mut [f32]) {
+    let (p0, p1) = probs.split_at_mut(d.len());
+    for ((&d, q0), q1) in d.iter().zip(p0.iter_mut()).zip(p1.iter_mut()) {
+        (*q0, *q1) = softmax2(d);
     }
 }
 
@@ -178,14 +193,7 @@ pub fn softmax_channels(logits: &[f32], c: usize, probs: &mut [f32]) {
         let (l0, l1) = logits.split_at(p);
         let (p0, p1) = probs.split_at_mut(p);
         for (((&a, &b), q0), q1) in l0.iter().zip(l1).zip(p0.iter_mut()).zip(p1.iter_mut()) {
-            // With d = b - a: the larger class gets 1 / (1 + e^-|d|), the other e^-|d| / (1 + e^-|d|).
-            let d = b - a;
-            let e = exp_f32(-d.abs());
-            let hi = 1.0 / (1.0 + e);
-            let lo = e * hi;
-            let up = d >= 0.0;
-            *q1 = if up { hi } else { lo };
-            *q0 = if up { lo } else { hi };
+            (*q0, *q1) = softmax2(b - a);
         }
         return;
     }

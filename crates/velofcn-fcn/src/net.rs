@@ -24,7 +24,8 @@ pub(crate) fn has_relu(id: LayerId) -> bool {
 }
 
 /// Buffers and plans for one `(config, batch, h, w)`; `acts[l]` holds layer `l`'s output for the whole batch
-/// (`[batch, cout, ho, wo]`, after ReLU where there is one; deconv6a holds logits).
+/// (`[batch, cout, ho, wo]`, after ReLU where there is one; deconv6a holds logits, or with `obj_diff` their
+/// difference `[batch, 1, ho, wo]`).
 pub(crate) struct Forward {
     pub config: FcnConfig,
     pub batch: usize,
@@ -47,6 +48,12 @@ pub(crate) struct Forward {
     /// concatenated, stored at deconv5a; `pair_bias` is their concatenated bias.
     pair: bool,
     pair_bias: Vec<f32>,
+    /// Inference only: deconv6a computes the one value its 2-way softmax depends on, the vehicle logit minus
+    /// the background's, from the weights `w[:, 1] - w[:, 0]` and bias `b1 - b0` (`diff_w`, `diff_b`); half
+    /// the work of both logits. The softmax is then [`crate::layers::softmax2_from_diff`].
+    obj_diff: bool,
+    diff_w: Vec<f32>,
+    diff_b: [f32; 1],
 }
 
 /// Whether deconv5a and deconv5b can run as one transposed conv: same kernel, stride and padding.
@@ -62,26 +69,55 @@ fn max_len<P>(plans: &[Option<P>], len: impl Fn(&P) -> usize) -> usize {
 }
 
 impl Forward {
+    /// Every layer as trained: deconv6a's `acts` hold both logits (what the backward pass needs).
     pub fn new(config: &FcnConfig, batch: usize, h: usize, w: usize) -> Result<Self> {
-        Self::with_box_head(config, batch, h, w, true)
+        Self::build(config, batch, h, w, true, false)
     }
 
-    /// [`Forward::new`]; with `box_head == false` the run leaves out deconv5b and deconv6b (their `acts` are
+    /// For inference: deconv6a's `acts` hold the difference of its 2 logits, `[batch, 1, ho, wo]`
+    /// (see `obj_diff`). With `box_head == false` the run leaves out deconv5b and deconv6b (their `acts` are
     /// allocated but not written; the sparse head computes them where they are read) and deconv5a runs alone.
-    pub fn with_box_head(
+    pub fn for_inference(
         config: &FcnConfig,
         batch: usize,
         h: usize,
         w: usize,
         box_head: bool,
     ) -> Result<Self> {
+        Self::build(config, batch, h, w, box_head, true)
+    }
+
+    fn build(
+        config: &FcnConfig,
+        batch: usize,
+        h: usize,
+        w: usize,
+        box_head: bool,
+        obj_diff: bool,
+    ) -> Result<Self> {
         if batch == 0 {
             return Err(Error::Config("batch must be >= 1".into()));
         }
         let shapes = config.shapes(h, w)?;
-        let acts = shapes
+        let d6a = shapes[LayerId::Deconv6a.index()];
+        let d6a_diff = LayerShape {
+            spec: crate::ConvSpec {
+                out_channels: 1,
+                ..d6a.spec
+            },
+            ..d6a
+        };
+        let acts = LAYERS
             .iter()
-            .map(|s| vec![0.0; batch * s.cout() * s.ho * s.wo])
+            .zip(&shapes)
+            .map(|(&id, s)| {
+                let c = if obj_diff && id == LayerId::Deconv6a {
+                    1
+                } else {
+                    s.cout()
+                };
+                vec![0.0; batch * c * s.ho * s.wo]
+            })
             .collect();
         let pair = box_head && pairable(config);
         let plans: Vec<Option<DeconvPlan>> = LAYERS
@@ -98,6 +134,7 @@ impl Forward {
                 }
                 LayerId::Deconv5b if pair => None,
                 LayerId::Deconv5b | LayerId::Deconv6b if !box_head => None,
+                LayerId::Deconv6a if obj_diff => Some(DeconvPlan::new(&d6a_diff)),
                 _ => id.is_deconv().then(|| DeconvPlan::new(s)),
             })
             .collect();
@@ -139,6 +176,16 @@ impl Forward {
             packed_for: 0,
             pair,
             pair_bias: vec![0.0; config.deconv5a.out_channels + config.deconv5b.out_channels],
+            obj_diff,
+            diff_w: vec![
+                0.0;
+                if obj_diff {
+                    d6a.cin * d6a.spec.kernel[0] * d6a.spec.kernel[1]
+                } else {
+                    0
+                }
+            ],
+            diff_b: [0.0],
         })
     }
 
@@ -177,7 +224,8 @@ impl Forward {
         for (li, &id) in LAYERS.iter().enumerate() {
             let t0 = std::time::Instant::now();
             let s = self.shapes[li];
-            let out_len = s.cout() * s.ho * s.wo;
+            let diff = self.obj_diff && id == LayerId::Deconv6a;
+            let out_len = if diff { 1 } else { s.cout() } * s.ho * s.wo;
             let p = fcn.layer(id);
             let (before, rest) = self.acts.split_at_mut(li);
             let (cur, above) = rest.split_at_mut(1);
@@ -217,6 +265,18 @@ impl Forward {
                             let (ba, bb) = self.pair_bias.split_at_mut(p.bias.len());
                             ba.copy_from_slice(&p.bias);
                             bb.copy_from_slice(&pb.bias);
+                        } else if diff {
+                            // `[cin, 2, kh, kw]` -> `[cin, 1, kh, kw]`: vehicle minus background.
+                            let kk = self.diff_w.len() / s.cin;
+                            for (ci, d) in self.diff_w.chunks_exact_mut(kk).enumerate() {
+                                let (w0, w1) =
+                                    p.weight[ci * 2 * kk..(ci + 1) * 2 * kk].split_at(kk);
+                                d.iter_mut()
+                                    .zip(w0.iter().zip(w1))
+                                    .for_each(|(d, (a, b))| *d = b - a);
+                            }
+                            self.diff_b = [p.bias[1] - p.bias[0]];
+                            plan.pack_weights(&self.diff_w, wt);
                         } else {
                             plan.pack_weights(&p.weight, wt);
                         }
@@ -238,7 +298,8 @@ impl Forward {
                             let (b, t) = (&self.pair_bias, &mut self.tmp);
                             plan.forward_pair(xp, wt, b, true, t, y, yb, par);
                         } else {
-                            plan.forward(xp, wt, &p.bias, has_relu(id), &mut self.tmp, y, par);
+                            let b = if diff { &self.diff_b[..] } else { &p.bias };
+                            plan.forward(xp, wt, b, has_relu(id), &mut self.tmp, y, par);
                         }
                     }
                 }

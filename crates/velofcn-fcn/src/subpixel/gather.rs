@@ -1,5 +1,5 @@
-//! The transposed conv forward for few output channels (deconv6a has 2): one GEMM for all kernel taps, then a
-//! gather.
+//! The transposed conv forward for few output channels (deconv6a: 2 in training, their difference in inference):
+//! one GEMM for all kernel taps, then a gather.
 //!
 //! With `cout` this small, a tap GEMM `[cout, cin] x [cin, n]` uses each input value for only `cout` FMAs and is
 //! bound by reading the input. Instead `col[(t, co), j] = sum_ci W[t][co, ci] * xp[ci, j]` is one GEMM with
@@ -26,9 +26,9 @@ impl DeconvPlan {
         self.cout <= MAX_COUT && self.gather_len() <= MAX_COL
     }
 
-    /// `col` length of the gather form, `kh*kw*cout * hp*wp`.
+    /// Scratch of the gather form: `col` (`kh*kw*cout * hp*wp`) and one output row per worker (at most 2).
     pub(super) fn gather_len(&self) -> usize {
-        self.kk * self.cout * self.hp * self.wp + self.wo
+        self.kk * self.cout * self.hp * self.wp + 2 * self.wo
     }
 
     /// The gather form of [`DeconvPlan::forward`]; `tmp` holds at least [`DeconvPlan::gather_len`] floats.
@@ -65,49 +65,64 @@ impl DeconvPlan {
             chunks(colm, 0);
         }
         let (col, acc) = tmp.split_at_mut(m * n);
-        for (co, &bias) in b.iter().enumerate() {
-            for oy in 0..self.ho {
-                // SAFETY: this loop runs on the calling thread only (the parallel part above is the GEMM into
-                // `col`), each `(co, oy)` row is taken once, and `row` is dropped before the next one.
-                let row = unsafe { out.row(co, oy * self.wo, self.wo) };
-                let (qy, ry) = (oy / self.sh, oy % self.sh);
-                let (lo, hi) = self.by_ry[ry];
-                let phs = &self.phases[lo..hi];
-                let tap_row = |tap: &super::Tap, len: usize| {
-                    let start = (tap.w_off * self.cout + co) * n + tap.x_start + qy * self.wp;
-                    &col[start..start + len]
-                };
-                if self.interleave && self.sw <= 4 && qy < phs[0].qy {
-                    // Each column phase's sum of taps with contiguous adds, then one interleaving store.
-                    let q = self.wo / self.sw;
-                    let acc = &mut acc[..self.sw * q];
-                    for (ph, a) in phs.iter().zip(acc.chunks_exact_mut(q)) {
-                        a.fill(0.0);
+        let col = &*col;
+        // Output rows `oy` in `ys`, every channel, summing taps in `acc` (`wo` floats).
+        let rows = |ys: std::ops::Range<usize>, acc: &mut [f32]| {
+            for (co, &bias) in b.iter().enumerate() {
+                for oy in ys.clone() {
+                    // SAFETY: each `(co, oy)` row is taken once, by the one worker whose rows `oy` cover it (the
+                    // workers' ranges are disjoint), and `row` is dropped before the next one.
+                    let row = unsafe { out.row(co, oy * self.wo, self.wo) };
+                    let (qy, ry) = (oy / self.sh, oy % self.sh);
+                    let (lo, hi) = self.by_ry[ry];
+                    let phs = &self.phases[lo..hi];
+                    let tap_row = |tap: &super::Tap, len: usize| {
+                        let start = (tap.w_off * self.cout + co) * n + tap.x_start + qy * self.wp;
+                        &col[start..start + len]
+                    };
+                    if self.interleave && self.sw <= 4 && qy < phs[0].qy {
+                        // Each column phase's sum of taps with contiguous adds, then one interleaving store.
+                        let q = self.wo / self.sw;
+                        let acc = &mut acc[..self.sw * q];
+                        for (ph, a) in phs.iter().zip(acc.chunks_exact_mut(q)) {
+                            a.fill(0.0);
+                            for tap in &ph.taps {
+                                add_assign(a, tap_row(tap, q));
+                            }
+                        }
+                        let a = |r: usize| &acc[r * q..(r + 1) * q];
+                        if interleave_up_to_4(self.sw, a, bias, relu, row) {
+                            continue;
+                        }
+                    }
+                    row.fill(bias);
+                    for ph in phs {
+                        if qy >= ph.qy {
+                            continue;
+                        }
                         for tap in &ph.taps {
-                            add_assign(a, tap_row(tap, q));
+                            let src = tap_row(tap, ph.qx);
+                            for (o, &v) in row[ph.rx..].iter_mut().step_by(self.sw).zip(src) {
+                                *o += v;
+                            }
                         }
                     }
-                    let a = |r: usize| &acc[r * q..(r + 1) * q];
-                    if interleave_up_to_4(self.sw, a, bias, relu, row) {
-                        continue;
+                    if relu {
+                        row.iter_mut().for_each(|v| *v = act(*v, true));
                     }
-                }
-                row.fill(bias);
-                for ph in phs {
-                    if qy >= ph.qy {
-                        continue;
-                    }
-                    for tap in &ph.taps {
-                        let src = tap_row(tap, ph.qx);
-                        for (o, &v) in row[ph.rx..].iter_mut().step_by(self.sw).zip(src) {
-                            *o += v;
-                        }
-                    }
-                }
-                if relu {
-                    row.iter_mut().for_each(|v| *v = act(*v, true));
                 }
             }
+        };
+        // With `par` of degree > 1 the two halves of the rows run as two rayon tasks, each with its own `acc`.
+        if par.degree() > 1 && self.ho >= 2 {
+            let (a0, a1) = acc.split_at_mut(self.wo);
+            let half = self.ho / 2;
+            rayon::join(
+                || rows(0..half, a0),
+                || rows(half..self.ho, &mut a1[..self.wo]),
+            );
+        } else {
+            rows(0..self.ho, acc);
         }
     }
 }
