@@ -1,18 +1,18 @@
 //! Busy cores just before a paced frame is due (`[infer] prewarm_ms`).
 //!
 //! At 10 Hz infer sleeps about 85 ms of every 100. On the development machine (a 2-core AMD EPYC virtual
-//! machine) a forward that follows such a sleep takes 21.1 ms instead of 11.2 back to back, every layer slower
-//! alike: the cores come back from idle at a low clock and need 5-10 ms of work to get it back
-//! (`fcn-bench forward --sparse --threads 2 --idle-ms 85`). Keeping both cores busy for 10 ms before the
-//! forward (`--spin-ms 10`) brings it to 14.3 ms. In the pipeline the gain is smaller: at 10 Hz on the KITTI
-//! scans, infer's p50 went from 21.9 to 20.9 ms with 10 ms and to 17.2 ms with 20 ms, for 7% and 20% more of a
-//! core, so it is off by default.
+//! machine) a forward that follows such a sleep takes 19.5-21 ms instead of 12.3-13.2 back to back, every layer
+//! slower alike: the cores come back from idle at a low clock and need 10-20 ms of work to get it back
+//! (`fcn-bench forward --sparse --threads 2 --idle-ms 85`). Keeping both cores busy for 20 ms before the
+//! forward (`--spin-ms 20`) brings it to 12.8-13.1 ms. In the pipeline (10 Hz, simulated scans) 40 ms brings
+//! infer's p50 from 17.1 to 12 ms and the end-to-end p99 down by 3.5-4.5 ms, for about 40% more of a core; the
+//! shipped config sets it (services/README.md, "Idle cores at 10 Hz"), the library default is off.
 //!
 //! [`Prewarm`] predicts when the next frame is due from the arrivals so far (a running mean of the gaps under
 //! one second) and, from `lead` before that time until `lead` after it, keeps the cores busy: the caller spins
 //! on its input ([`Prewarm::spinning`]) and a helper thread spins beside it. Each spin yields to any other
-//! runnable thread, so ingest's projection on the same cores is not held up. The cost is about `2 * lead` of CPU
-//! per frame and per core. With `lead` zero nothing spins and no thread is started.
+//! runnable thread, so ingest's projection on the same cores is not held up. The cost is at most `2 * lead` of CPU
+//! per frame and per core; as the spin ends when the frame comes, about `lead`, less what the others run. With `lead` zero nothing spins and no thread is started.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
