@@ -62,6 +62,37 @@ fn pairable(config: &FcnConfig) -> bool {
     (a.kernel, a.stride, a.padding) == (b.kernel, b.stride, b.padding)
 }
 
+/// Output channels layer `id` computes: its config's, except deconv6a with `obj_diff` (one logit difference).
+fn run_channels(id: LayerId, s: &LayerShape, obj_diff: bool) -> usize {
+    if obj_diff && id == LayerId::Deconv6a {
+        1
+    } else {
+        s.cout()
+    }
+}
+
+/// `s` with `out_channels` output channels (deconv5a+5b as one plan, deconv6a's logit difference).
+fn with_channels(s: &LayerShape, out_channels: usize) -> LayerShape {
+    let spec = crate::ConvSpec {
+        out_channels,
+        ..s.spec
+    };
+    LayerShape { spec, ..*s }
+}
+
+/// deconv6a's weights `w` (`[cin, 2, kh, kw]`) and bias `b` as one channel, vehicle minus background: the
+/// weights into `dw` (`[cin, 1, kh, kw]`), the bias returned.
+fn logit_difference(w: &[f32], b: &[f32], cin: usize, dw: &mut [f32]) -> f32 {
+    let kk = dw.len() / cin;
+    for (d, w) in dw.chunks_exact_mut(kk).zip(w.chunks_exact(2 * kk)) {
+        let (w0, w1) = w.split_at(kk);
+        d.iter_mut()
+            .zip(w0.iter().zip(w1))
+            .for_each(|(d, (a, b))| *d = b - a);
+    }
+    b[1] - b[0]
+}
+
 /// The largest `len(plan)` over the layers that have a plan (0 when none has): the size of a scratch buffer
 /// the layers share.
 fn max_len<P>(plans: &[Option<P>], len: impl Fn(&P) -> usize) -> usize {
@@ -99,42 +130,23 @@ impl Forward {
             return Err(Error::Config("batch must be >= 1".into()));
         }
         let shapes = config.shapes(h, w)?;
-        let d6a = shapes[LayerId::Deconv6a.index()];
-        let d6a_diff = LayerShape {
-            spec: crate::ConvSpec {
-                out_channels: 1,
-                ..d6a.spec
-            },
-            ..d6a
-        };
         let acts = LAYERS
             .iter()
             .zip(&shapes)
-            .map(|(&id, s)| {
-                let c = if obj_diff && id == LayerId::Deconv6a {
-                    1
-                } else {
-                    s.cout()
-                };
-                vec![0.0; batch * c * s.ho * s.wo]
-            })
+            .map(|(&id, s)| vec![0.0; batch * run_channels(id, s, obj_diff) * s.ho * s.wo])
             .collect();
         let pair = box_head && pairable(config);
         let plans: Vec<Option<DeconvPlan>> = LAYERS
             .iter()
             .zip(&shapes)
             .map(|(&id, s)| match id {
-                LayerId::Deconv5a if pair => {
-                    let cout = s.cout() + config.deconv5b.out_channels;
-                    let spec = crate::ConvSpec {
-                        out_channels: cout,
-                        ..s.spec
-                    };
-                    Some(DeconvPlan::new(&LayerShape { spec, ..*s }))
-                }
+                LayerId::Deconv5a if pair => Some(DeconvPlan::new(&with_channels(
+                    s,
+                    s.cout() + config.deconv5b.out_channels,
+                ))),
                 LayerId::Deconv5b if pair => None,
                 LayerId::Deconv5b | LayerId::Deconv6b if !box_head => None,
-                LayerId::Deconv6a if obj_diff => Some(DeconvPlan::new(&d6a_diff)),
+                LayerId::Deconv6a if obj_diff => Some(DeconvPlan::new(&with_channels(s, 1))),
                 _ => id.is_deconv().then(|| DeconvPlan::new(s)),
             })
             .collect();
@@ -177,14 +189,12 @@ impl Forward {
             pair,
             pair_bias: vec![0.0; config.deconv5a.out_channels + config.deconv5b.out_channels],
             obj_diff,
-            diff_w: vec![
-                0.0;
-                if obj_diff {
-                    d6a.cin * d6a.spec.kernel[0] * d6a.spec.kernel[1]
-                } else {
-                    0
+            diff_w: match obj_diff {
+                true => {
+                    vec![0.0; with_channels(&shapes[LayerId::Deconv6a.index()], 1).weight_len()]
                 }
-            ],
+                false => Vec::new(),
+            },
             diff_b: [0.0],
         })
     }
@@ -225,7 +235,7 @@ impl Forward {
             let t0 = std::time::Instant::now();
             let s = self.shapes[li];
             let diff = self.obj_diff && id == LayerId::Deconv6a;
-            let out_len = if diff { 1 } else { s.cout() } * s.ho * s.wo;
+            let out_len = run_channels(id, &s, self.obj_diff) * s.ho * s.wo;
             let p = fcn.layer(id);
             let (before, rest) = self.acts.split_at_mut(li);
             let (cur, above) = rest.split_at_mut(1);
@@ -266,16 +276,8 @@ impl Forward {
                             ba.copy_from_slice(&p.bias);
                             bb.copy_from_slice(&pb.bias);
                         } else if diff {
-                            // `[cin, 2, kh, kw]` -> `[cin, 1, kh, kw]`: vehicle minus background.
-                            let kk = self.diff_w.len() / s.cin;
-                            for (ci, d) in self.diff_w.chunks_exact_mut(kk).enumerate() {
-                                let (w0, w1) =
-                                    p.weight[ci * 2 * kk..(ci + 1) * 2 * kk].split_at(kk);
-                                d.iter_mut()
-                                    .zip(w0.iter().zip(w1))
-                                    .for_each(|(d, (a, b))| *d = b - a);
-                            }
-                            self.diff_b = [p.bias[1] - p.bias[0]];
+                            let db = logit_difference(&p.weight, &p.bias, s.cin, &mut self.diff_w);
+                            self.diff_b = [db];
                             plan.pack_weights(&self.diff_w, wt);
                         } else {
                             plan.pack_weights(&p.weight, wt);

@@ -66,50 +66,14 @@ impl DeconvPlan {
         }
         let (col, acc) = tmp.split_at_mut(m * n);
         let col = &*col;
-        // Output rows `oy` in `ys`, every channel, summing taps in `acc` (`wo` floats).
+        // Output rows `oy` in `ys`, every channel.
         let rows = |ys: std::ops::Range<usize>, acc: &mut [f32]| {
             for (co, &bias) in b.iter().enumerate() {
                 for oy in ys.clone() {
                     // SAFETY: each `(co, oy)` row is taken once, by the one worker whose rows `oy` cover it (the
                     // workers' ranges are disjoint), and `row` is dropped before the next one.
                     let row = unsafe { out.row(co, oy * self.wo, self.wo) };
-                    let (qy, ry) = (oy / self.sh, oy % self.sh);
-                    let (lo, hi) = self.by_ry[ry];
-                    let phs = &self.phases[lo..hi];
-                    let tap_row = |tap: &super::Tap, len: usize| {
-                        let start = (tap.w_off * self.cout + co) * n + tap.x_start + qy * self.wp;
-                        &col[start..start + len]
-                    };
-                    if self.interleave && self.sw <= 4 && qy < phs[0].qy {
-                        // Each column phase's sum of taps with contiguous adds, then one interleaving store.
-                        let q = self.wo / self.sw;
-                        let acc = &mut acc[..self.sw * q];
-                        for (ph, a) in phs.iter().zip(acc.chunks_exact_mut(q)) {
-                            a.fill(0.0);
-                            for tap in &ph.taps {
-                                add_assign(a, tap_row(tap, q));
-                            }
-                        }
-                        let a = |r: usize| &acc[r * q..(r + 1) * q];
-                        if interleave_up_to_4(self.sw, a, bias, relu, row) {
-                            continue;
-                        }
-                    }
-                    row.fill(bias);
-                    for ph in phs {
-                        if qy >= ph.qy {
-                            continue;
-                        }
-                        for tap in &ph.taps {
-                            let src = tap_row(tap, ph.qx);
-                            for (o, &v) in row[ph.rx..].iter_mut().step_by(self.sw).zip(src) {
-                                *o += v;
-                            }
-                        }
-                    }
-                    if relu {
-                        row.iter_mut().for_each(|v| *v = act(*v, true));
-                    }
+                    self.gather_row(col, co, oy, bias, relu, acc, row);
                 }
             }
         };
@@ -123,6 +87,59 @@ impl DeconvPlan {
             );
         } else {
             rows(0..self.ho, acc);
+        }
+    }
+
+    /// Output row `oy` of channel `co` into `row`: `bias` plus its phase's taps read back from `col`, then the
+    /// activation; `acc` (at least `wo` floats) holds the per-phase sums of the interleaving path.
+    #[allow(clippy::too_many_arguments)]
+    fn gather_row(
+        &self,
+        col: &[f32],
+        co: usize,
+        oy: usize,
+        bias: f32,
+        relu: bool,
+        acc: &mut [f32],
+        row: &mut [f32],
+    ) {
+        let n = self.hp * self.wp;
+        let (qy, ry) = (oy / self.sh, oy % self.sh);
+        let (lo, hi) = self.by_ry[ry];
+        let phs = &self.phases[lo..hi];
+        let tap_row = |tap: &super::Tap, len: usize| {
+            let start = (tap.w_off * self.cout + co) * n + tap.x_start + qy * self.wp;
+            &col[start..start + len]
+        };
+        if self.interleave && self.sw <= 4 && qy < phs[0].qy {
+            // Each column phase's sum of taps with contiguous adds, then one interleaving store.
+            let q = self.wo / self.sw;
+            let acc = &mut acc[..self.sw * q];
+            for (ph, a) in phs.iter().zip(acc.chunks_exact_mut(q)) {
+                a.fill(0.0);
+                for tap in &ph.taps {
+                    add_assign(a, tap_row(tap, q));
+                }
+            }
+            let a = |r: usize| &acc[r * q..(r + 1) * q];
+            if interleave_up_to_4(self.sw, a, bias, relu, row) {
+                return;
+            }
+        }
+        row.fill(bias);
+        for ph in phs {
+            if qy >= ph.qy {
+                continue;
+            }
+            for tap in &ph.taps {
+                let src = tap_row(tap, ph.qx);
+                for (o, &v) in row[ph.rx..].iter_mut().step_by(self.sw).zip(src) {
+                    *o += v;
+                }
+            }
+        }
+        if relu {
+            row.iter_mut().for_each(|v| *v = act(*v, true));
         }
     }
 }
