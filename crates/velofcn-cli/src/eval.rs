@@ -12,7 +12,7 @@ use velofcn_eval::plot::{Fig1, write_fig1};
 use velofcn_eval::{
     Object, RunNames, evaluate, file_safe, parse_object_line, read_objects, result_label,
 };
-use velofcn_fcn::{BoxHeadContext, Fcn};
+use velofcn_fcn::{BoxHeadContext, Fcn, Int8Calibration};
 use velofcn_geom::{Box3, PLANES, Plane, PointMapRef, Projector, ProjectorConfig};
 use velofcn_kitti::{Dataset, KITTI_IMAGE_SIZE, ObjectType};
 
@@ -144,6 +144,8 @@ struct Stage {
     config: DetectConfig,
     /// The box map's evaluation: the sparse head's threshold, or `None` for the dense one.
     sparse: Option<f32>,
+    /// The int8 trunk's calibration (`[infer] precision = "int8"` of the pipeline TOML), or `None` for f32.
+    int8: Option<Int8Calibration>,
     /// For the log: what the stage is.
     label: String,
     /// `-pipeline`, `` (the paper's), `-custom`.
@@ -189,6 +191,7 @@ fn stage(args: &Args) -> anyhow::Result<Stage> {
         return Ok(Stage {
             config,
             sparse,
+            int8: None,
             label: label.into(),
             suffix: suffix.into(),
         });
@@ -216,9 +219,13 @@ fn stage(args: &Args) -> anyhow::Result<Stage> {
     let stem = path
         .file_stem()
         .map_or("pipeline".into(), |s| s.to_string_lossy().into_owned());
+    let int8 = pipeline
+        .int8_act_max()
+        .map(|act_max| Int8Calibration { act_max });
     Ok(Stage {
         config,
         sparse,
+        int8,
         label: format!("the pipeline's ([detect] of {})", path.display()),
         suffix: format!("-{}", file_safe(&stem)),
     })
@@ -354,6 +361,7 @@ fn run_model(
     let projector = Projector::new(ProjectorConfig::default())?;
     let (rows, cols) = (projector.rows(), projector.cols());
     let mut ctx = BoxHeadContext::new(fcn.config(), rows, cols, stage.sparse)?;
+    ctx.set_int8(stage.int8)?;
     let (n_obj, n_box) = ctx.output_lens();
     let (mut obj, mut boxes) = (vec![0.0f32; n_obj], vec![0.0f32; n_box]);
     let mut detector = Detector::new(stage.config)?;

@@ -18,6 +18,7 @@ mod launch;
 mod launch_restart;
 mod profile;
 mod pseudo;
+mod quantize;
 mod realism;
 mod record;
 mod train;
@@ -50,6 +51,8 @@ enum Command {
     Launch(launch::Args),
     /// Subscribe to the last topic and report per-stage latency, drops and CPU.
     Profile(profile::Args),
+    // About and long help come from `quantize::Args`.
+    Quantize(quantize::Args),
     /// Evaluate a model (or a results folder) on a KITTI tree: Car AP/AOS as the KITTI devkit computes them.
     Eval(eval::Args),
     // About and long help come from `InspectArgs` (a doc comment here would replace them).
@@ -109,6 +112,7 @@ fn report(e: &anyhow::Error) -> String {
 fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Calibrate(a) => calibrate::run(a),
+        Command::Quantize(a) => quantize::run(a),
         Command::Decode(a) => decode::run(a),
         Command::Demo(a) => demo::run(a),
         Command::Detect(a) => detect::run(a),

@@ -131,7 +131,13 @@ pub(crate) fn validate(c: &PipelineConfig, file: &Path) -> Checked {
         return Err(p.fail("rows, cols", (pr.rows, pr.cols), e.to_string()));
     }
 
-    t("infer").count_within("prewarm_ms", u64::from(c.infer.prewarm_ms), 0, 50)?;
+    let i = t("infer");
+    i.count_within("prewarm_ms", u64::from(c.infer.prewarm_ms), 0, 50)?;
+    if c.infer.precision == crate::Precision::Int8 {
+        for v in c.infer.int8_act_max {
+            i.positive("int8_act_max", f64::from(v))?;
+        }
+    }
 
     let d = t("detect");
     let dc = &c.detect;

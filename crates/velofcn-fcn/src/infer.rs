@@ -34,6 +34,13 @@ impl InferenceContext {
         Ok(Self { fwd, probs })
     }
 
+    /// Runs the trunk (conv2, conv3, deconv4, deconv5a and deconv5b) in int8 with `cal` from now on, or in
+    /// f32 with `None` ([`crate::Int8Calibration`]; conv1, deconv6a and deconv6b stay f32). Errors at a batch
+    /// other than 1, or when a maximum is not finite and positive.
+    pub fn set_int8(&mut self, cal: Option<crate::Int8Calibration>) -> Result<()> {
+        self.fwd.set_int8(cal)
+    }
+
     /// `(batch, h, w)` this context was built for.
     pub fn dims(&self) -> (usize, usize, usize) {
         (self.fwd.batch, self.fwd.h, self.fwd.w)

@@ -12,6 +12,7 @@ use crate::error::{Result, check_lens};
 use crate::layers::{softmax2_from_diff, softmax2_in_place};
 use crate::model::Fcn;
 use crate::net::Forward;
+use crate::qconv::Int8Calibration;
 use crate::sparse::SparseDeconv;
 use faer::Par;
 
@@ -64,6 +65,49 @@ impl SparseInferenceContext {
     /// `(h, w)` this context was built for.
     pub fn dims(&self) -> (usize, usize) {
         (self.fwd.h, self.fwd.w)
+    }
+
+    /// Runs the trunk (conv2, conv3, deconv4, deconv5a) in int8 with `cal` from now on, or in f32 with `None`
+    /// ([`crate::Int8Calibration`]). Errors when a maximum is not finite and positive.
+    pub fn set_int8(&mut self, cal: Option<Int8Calibration>) -> Result<()> {
+        self.fwd.set_int8(cal)
+    }
+
+    /// The int8 calibration in use (`None`: the trunk runs in f32).
+    pub fn int8(&self) -> Option<Int8Calibration> {
+        self.fwd.int8()
+    }
+
+    /// The int8 calibration of `fcn` on `inputs` (each `[1, 2, h, w]`): the largest output of conv1, conv2,
+    /// conv3 and deconv4 over the f32 forwards of them all. The context's own setting is kept.
+    ///
+    /// Errors: no input, an input of the wrong length, or a model of another config.
+    pub fn calibrate_int8(
+        &mut self,
+        fcn: &Fcn,
+        inputs: &[&[f32]],
+        par: Par,
+    ) -> Result<Int8Calibration> {
+        if inputs.is_empty() {
+            return Err(crate::Error::Config(
+                "int8 calibration needs at least one map".into(),
+            ));
+        }
+        let kept = self.fwd.int8();
+        self.fwd.set_int8(None)?;
+        let mut act_max = [0.0f32; 4];
+        let mut res = Ok(());
+        for x in inputs {
+            res = self.fwd.run(fcn, x, par);
+            if res.is_err() {
+                break;
+            }
+            for (m, v) in act_max.iter_mut().zip(self.fwd.trunk_max()) {
+                *m = m.max(v);
+            }
+        }
+        self.fwd.set_int8(kept)?;
+        res.map(|()| Int8Calibration { act_max })
     }
 
     /// Wall time of each layer (in [`crate::LAYERS`] order) during the last forward, seconds: deconv5b's and
@@ -207,6 +251,15 @@ impl BoxHeadContext {
         match self {
             Self::Dense(c) => c.output_lens(),
             Self::Sparse { ctx, .. } => ctx.output_lens(),
+        }
+    }
+
+    /// The int8 trunk with `cal` (`None`: f32): [`SparseInferenceContext::set_int8`],
+    /// [`crate::InferenceContext::set_int8`].
+    pub fn set_int8(&mut self, cal: Option<Int8Calibration>) -> Result<()> {
+        match self {
+            Self::Sparse { ctx, .. } => ctx.set_int8(cal),
+            Self::Dense(ctx) => ctx.set_int8(cal),
         }
     }
 

@@ -46,6 +46,8 @@ mod io;
 pub mod layers;
 mod model;
 mod net;
+mod qconv;
+mod quant;
 #[cfg(test)]
 mod reference;
 mod simd;
@@ -74,4 +76,5 @@ pub use infer::{FcnOutput, InferenceContext};
 pub use infer_sparse::{BoxHeadContext, SparseInferenceContext, SparseStats};
 pub use io::CONFIG_KEY;
 pub use model::{Fcn, Gradients, LayerParams};
+pub use qconv::Int8Calibration;
 pub use update::{Adam, Sgd};

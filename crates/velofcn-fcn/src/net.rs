@@ -4,6 +4,8 @@ use crate::config::{FcnConfig, LAYERS, LayerId, LayerShape};
 use crate::conv::ConvPlan;
 use crate::error::{Error, Result};
 use crate::model::Fcn;
+use crate::qconv::Int8Calibration;
+use crate::quant::Int8Trunk;
 use crate::subpixel::DeconvPlan;
 use faer::Par;
 
@@ -54,6 +56,8 @@ pub(crate) struct Forward {
     obj_diff: bool,
     diff_w: Vec<f32>,
     diff_b: [f32; 1],
+    /// Inference only: the trunk's int8 layers ([`Int8Trunk`]), when set.
+    int8: Option<Int8Trunk>,
 }
 
 /// Whether deconv5a and deconv5b can run as one transposed conv: same kernel, stride and padding.
@@ -196,7 +200,42 @@ impl Forward {
                 false => Vec::new(),
             },
             diff_b: [0.0],
+            int8: None,
         })
+    }
+
+    /// Runs conv2, conv3, deconv4, deconv5a (and deconv5b, when this forward computes it) in int8 with `cal`
+    /// from now on (`None`: f32 again).
+    ///
+    /// Errors: a batch other than 1, or a maximum that is not finite and positive.
+    pub fn set_int8(&mut self, cal: Option<Int8Calibration>) -> Result<()> {
+        let Some(cal) = cal else {
+            self.int8 = None;
+            return Ok(());
+        };
+        if self.batch != 1 {
+            return Err(Error::Config("the int8 trunk runs at batch 1 only".into()));
+        }
+        if let Some(m) = cal.act_max.iter().find(|m| !(m.is_finite() && **m > 0.0)) {
+            return Err(Error::Config(format!(
+                "int8 calibration maxima must be finite and positive, got {m}"
+            )));
+        }
+        let dense_box_head = self.pair || self.plans[LayerId::Deconv5b.index()].is_some();
+        self.int8 = Some(Int8Trunk::new(&self.shapes, cal, dense_box_head));
+        Ok(())
+    }
+
+    /// The int8 calibration in use, if any.
+    pub fn int8(&self) -> Option<Int8Calibration> {
+        self.int8.as_ref().map(Int8Trunk::calibration)
+    }
+
+    /// The largest output of conv1, conv2, conv3 and deconv4 in the last run (what an [`Int8Calibration`]
+    /// holds).
+    pub fn trunk_max(&self) -> [f32; 4] {
+        crate::quant::CALIBRATED
+            .map(|id| self.acts[id.index()].iter().fold(0.0f32, |a, &v| a.max(v)))
     }
 
     /// Number of input values, `batch * 2 * h * w`.
@@ -243,6 +282,12 @@ impl Forward {
                 Some(b) if id == LayerId::Deconv6b => b,
                 _ => &mut cur[0],
             };
+            if let Some(q) = self.int8.as_mut()
+                && q.run(id, fcn, before, out, par)
+            {
+                self.times[li] = t0.elapsed().as_secs_f64();
+                continue;
+            }
             match (&self.plans[li], &self.convs[li]) {
                 (None, None) => {
                     // deconv5b computed with deconv5a, or the box head left to the sparse head.
@@ -309,6 +354,9 @@ impl Forward {
             self.times[li] = t0.elapsed().as_secs_f64();
         }
         self.packed_for = fcn.stamp();
+        if let Some(q) = self.int8.as_mut() {
+            q.packed(fcn);
+        }
         Ok(())
     }
 }

@@ -46,7 +46,7 @@ fn direct(s: &LayerShape, x: &[f32], w: &[f32], b: &[f32], deconv: bool) -> Vec<
 /// Calls `f(tap, i, o)` for every kernel tap `tap = ky*kw + kx` and every pair of an input pixel `i` and an
 /// output pixel `o` (flat indices in their planes) that the tap connects. The strided side `(sy, sx)` (a conv's
 /// output, a transposed conv's input) meets the other side at `(sy*sh + ky - ph, sx*sw + kx - pw)`.
-fn each_tap(s: &LayerShape, deconv: bool, mut f: impl FnMut(usize, usize, usize)) {
+pub(crate) fn each_tap(s: &LayerShape, deconv: bool, mut f: impl FnMut(usize, usize, usize)) {
     let ([kh, kw], [sh, sw], [ph, pw]) = (s.spec.kernel, s.spec.stride, s.spec.padding);
     let (input, output) = ([s.hi, s.wi], [s.ho, s.wo]);
     let (small, big) = if deconv {

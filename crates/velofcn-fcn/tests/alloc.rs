@@ -46,10 +46,15 @@ fn allocations_of_second_forward(
 
 /// The sparse context's second forward, with threshold 0 (every valid cell whose vehicle probability beats the
 /// background's is a candidate: the most cells it ever computes for this input).
-fn allocations_of_second_sparse_forward(h: usize, w: usize, par: Par) -> usize {
+/// With `int8`, the trunk runs in int8, calibrated on the input itself.
+fn allocations_of_second_sparse_forward(h: usize, w: usize, par: Par, int8: bool) -> usize {
     let fcn = Fcn::init(FcnConfig::default(), 1).unwrap();
     let mut ctx = SparseInferenceContext::new(fcn.config(), h, w).unwrap();
     let input = common::noise(2 * h * w, 3, -1.0, 1.0);
+    if int8 {
+        let cal = ctx.calibrate_int8(&fcn, &[&input], par).unwrap();
+        ctx.set_int8(Some(cal)).unwrap();
+    }
     let valid = vec![1.0; h * w];
     let (n_obj, n_box) = ctx.output_lens();
     let (mut obj, mut boxes) = (vec![0.0; n_obj], vec![0.0; n_box]);
@@ -83,9 +88,14 @@ fn second_forward_allocates_nothing() {
         allocations_of_second_forward(FcnConfig::default(), 1, 64, 512, Par::rayon(2)),
         0
     );
-    assert_eq!(allocations_of_second_sparse_forward(64, 512, Par::Seq), 0);
-    assert_eq!(
-        allocations_of_second_sparse_forward(64, 512, Par::rayon(2)),
-        0
-    );
+    for int8 in [false, true] {
+        assert_eq!(
+            allocations_of_second_sparse_forward(64, 512, Par::Seq, int8),
+            0
+        );
+        assert_eq!(
+            allocations_of_second_sparse_forward(64, 512, Par::rayon(2), int8),
+            0
+        );
+    }
 }

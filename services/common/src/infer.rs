@@ -5,7 +5,7 @@ use anyhow::Result;
 #[cfg(test)]
 use velofcn_config::BoxHead;
 use velofcn_config::PipelineConfig;
-use velofcn_fcn::{BoxHeadContext, Fcn, FcnConfig, Par};
+use velofcn_fcn::{BoxHeadContext, Fcn, FcnConfig, Int8Calibration, Par};
 use velofcn_geom::{Plane, PointMapRef};
 use velofcn_ipc::Bus;
 use velofcn_msgs::{Stage, point_map};
@@ -50,9 +50,15 @@ impl Task for Infer {
     fn new(config: &PipelineConfig, threads: usize) -> Result<Self> {
         let (rows, cols) = (config.projection.rows, config.projection.cols);
         let fcn = load_model(config)?;
-        let head = BoxHeadContext::new(fcn.config(), rows, cols, config.sparse_box_head())?;
+        let mut head = BoxHeadContext::new(fcn.config(), rows, cols, config.sparse_box_head())?;
+        head.set_int8(
+            config
+                .int8_act_max()
+                .map(|act_max| Int8Calibration { act_max }),
+        )?;
         let par = velofcn_fcn::par_for(threads);
-        tracing::info!(rows, cols, threads, box_head = ?config.infer.box_head, "network ready");
+        tracing::info!(rows, cols, threads, box_head = ?config.infer.box_head,
+            precision = ?config.infer.precision, "network ready");
         Ok(Self {
             fcn,
             head,

@@ -128,3 +128,97 @@ fn wrong_lengths_are_errors() {
         .unwrap_err();
     assert!(matches!(err, Error::Shape { what: "input", .. }), "{err}");
 }
+
+/// The int8 trunk on the default network (64 x 512) against the f32 one, calibrated on the input: the vehicle
+/// probabilities within 0.05 of f32's, at least 95% of the f32 candidates kept, and the box map within 5% of its
+/// largest value at the cells both compute. Back to f32 (`set_int8(None)`), the output is f32's again, bit for
+/// bit. At 1 and 2 workers.
+#[test]
+fn int8_trunk_is_close_to_f32_and_switches_back() {
+    let (h, w) = (64, 512);
+    let n = h * w;
+    let fcn = Fcn::init(FcnConfig::default(), 5).unwrap();
+    let input: Vec<f32> = noise(2 * n, 9);
+    let valid = vec![1.0; n];
+    let mut ctx = SparseInferenceContext::new(fcn.config(), h, w).unwrap();
+    let (lo, lb) = ctx.output_lens();
+    let run = |ctx: &mut SparseInferenceContext, thr: f32, par: Par| {
+        let (mut obj, mut boxes) = (vec![0.0; lo], vec![0.0; lb]);
+        ctx.forward_into(&fcn, &input, &valid, thr, &mut obj, &mut boxes, par)
+            .unwrap();
+        (obj, boxes)
+    };
+    let (obj0, _) = run(&mut ctx, 1.0, Par::Seq);
+    let thr = median_fg(&obj0);
+    let (want_obj, want_boxes) = run(&mut ctx, thr, Par::Seq);
+    let cal = ctx.calibrate_int8(&fcn, &[&input], Par::Seq).unwrap();
+    assert!(cal.act_max.iter().all(|m| *m > 0.0), "{cal:?}");
+    assert_eq!(ctx.int8(), None, "calibrating does not switch the trunk");
+    ctx.set_int8(Some(cal)).unwrap();
+    let scale = want_boxes
+        .iter()
+        .filter(|v| !v.is_nan())
+        .fold(0f32, |m, v| m.max(v.abs()));
+    for par in [Par::Seq, Par::rayon(2)] {
+        let (obj, boxes) = run(&mut ctx, thr, par);
+        let worst = obj
+            .iter()
+            .zip(&want_obj)
+            .fold(0f32, |m, (a, b)| m.max((a - b).abs()));
+        assert!(worst <= 0.05, "objectness off by {worst}");
+        let cand = |b: &[f32], k: usize| !b[k].is_nan();
+        let (want_n, both) = (0..n).fold((0, 0), |(a, b), k| {
+            let f = cand(&want_boxes, k);
+            (a + f as usize, b + (f && cand(&boxes, k)) as usize)
+        });
+        assert!(
+            both * 100 >= want_n * 95,
+            "{both} of {want_n} candidates kept"
+        );
+        for (got, exp) in boxes
+            .chunks_exact(n)
+            .zip(want_boxes.chunks_exact(n))
+            .take(BOX_CHANNELS)
+        {
+            for k in (0..n).filter(|&k| cand(&want_boxes, k) && cand(&boxes, k)) {
+                assert!(
+                    (got[k] - exp[k]).abs() <= 0.05 * scale,
+                    "cell {k}: {} vs {}",
+                    got[k],
+                    exp[k]
+                );
+            }
+        }
+    }
+    ctx.set_int8(None).unwrap();
+    let (obj, boxes) = run(&mut ctx, thr, Par::Seq);
+    assert_eq!(obj, want_obj);
+    let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    assert_eq!(bits(&boxes), bits(&want_boxes));
+}
+
+#[test]
+fn bad_int8_settings_are_errors() {
+    let fcn = Fcn::init(FcnConfig::default(), 5).unwrap();
+    let mut ctx = SparseInferenceContext::new(fcn.config(), 64, 512).unwrap();
+    assert!(matches!(
+        ctx.calibrate_int8(&fcn, &[], Par::Seq),
+        Err(Error::Config(_))
+    ));
+    let short = vec![0.0; 10];
+    assert!(ctx.calibrate_int8(&fcn, &[&short], Par::Seq).is_err());
+    for bad in [0.0, -1.0, f32::NAN, f32::INFINITY] {
+        let cal = Int8Calibration {
+            act_max: [1.0, bad, 1.0, 1.0],
+        };
+        assert!(
+            matches!(ctx.set_int8(Some(cal)), Err(Error::Config(_))),
+            "{bad}"
+        );
+    }
+    assert_eq!(ctx.int8(), None);
+    let mut batch2 = crate::InferenceContext::new(fcn.config(), 2, 8, 16).unwrap();
+    let cal = Int8Calibration { act_max: [1.0; 4] };
+    assert!(matches!(batch2.set_int8(Some(cal)), Err(Error::Config(_))));
+    assert!(batch2.set_int8(None).is_ok());
+}

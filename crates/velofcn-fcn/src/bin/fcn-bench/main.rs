@@ -110,6 +110,13 @@ struct ForwardArgs {
     /// `[infer] prewarm_ms` does between frames); 0: no.
     #[arg(long, value_name = "MS", default_value_t = 0)]
     spin_ms: u64,
+    /// The trunk (conv2, conv3, deconv4, deconv5a; and deconv5b without --sparse) in int8, what infer runs
+    /// with `[infer] precision = "int8"`, calibrated on the --calib maps (default: on the input itself).
+    #[arg(long)]
+    int8: bool,
+    /// Point maps (raw f32 `[1, 2, 64, 512]`, as --input) whose f32 forwards give the int8 calibration.
+    #[arg(long, value_name = "X.f32", num_args = 1.., requires = "int8")]
+    calib: Vec<PathBuf>,
 }
 
 impl ForwardArgs {
@@ -125,6 +132,8 @@ impl ForwardArgs {
             threshold: 0.5,
             idle_ms: 0,
             spin_ms: 0,
+            int8: false,
+            calib: Vec::new(),
         }
     }
 }
@@ -275,7 +284,27 @@ struct Runner {
 
 impl Runner {
     fn new(fcn: &Fcn, input: &[f32], a: &ForwardArgs) -> Res<Self> {
-        let head = BoxHeadContext::new(fcn.config(), H, W, a.sparse.then_some(a.threshold))?;
+        let mut head = BoxHeadContext::new(fcn.config(), H, W, a.sparse.then_some(a.threshold))?;
+        if a.int8 {
+            let maps = a
+                .calib
+                .iter()
+                .map(|p| read_f32(p))
+                .collect::<Res<Vec<_>>>()?;
+            let mut refs: Vec<&[f32]> = maps.iter().map(Vec::as_slice).collect();
+            if refs.is_empty() {
+                refs.push(input);
+            }
+            // The trunk's f32 outputs do not depend on the box head: the sparse context calibrates both.
+            let mut cal_ctx = velofcn_fcn::SparseInferenceContext::new(fcn.config(), H, W)?;
+            let cal = cal_ctx.calibrate_int8(fcn, &refs, Par::Seq)?;
+            head.set_int8(Some(cal))?;
+            println!(
+                "int8 trunk: calibrated on {} maps, act_max={:?}",
+                refs.len(),
+                cal.act_max
+            );
+        }
         let (lo, lb) = head.output_lens();
         Ok(Self {
             head,

@@ -1,0 +1,112 @@
+//! The int8 trunk of inference: conv2, conv3, deconv4 and deconv5a (and deconv5b where the box head is
+//! dense) as [`QLayer`]s ([`crate::qconv`]), each quantizing its sources with their calibrated maxima. conv1,
+//! deconv6a and deconv6b stay f32, and every layer still writes its f32 output, so the rest of the forward (the
+//! sparse head's reads of conv2 and deconv4 included) is unchanged.
+
+use crate::config::{LayerId, LayerShape};
+use crate::model::Fcn;
+use crate::qconv::{Int8Calibration, QLayer};
+use faer::Par;
+
+/// The layers run in int8 and the sources of each, concatenated in this order.
+const INT8_LAYERS: [(LayerId, &[LayerId]); 5] = [
+    (LayerId::Conv2, &[LayerId::Conv1]),
+    (LayerId::Conv3, &[LayerId::Conv2]),
+    (LayerId::Deconv4, &[LayerId::Conv3]),
+    (LayerId::Deconv5a, &[LayerId::Conv2, LayerId::Deconv4]),
+    (LayerId::Deconv5b, &[LayerId::Conv2, LayerId::Deconv4]),
+];
+
+/// Index in [`Int8Calibration::act_max`] of a source layer.
+fn calibration_index(id: LayerId) -> Option<usize> {
+    match id {
+        LayerId::Conv1 => Some(0),
+        LayerId::Conv2 => Some(1),
+        LayerId::Conv3 => Some(2),
+        LayerId::Deconv4 => Some(3),
+        _ => None,
+    }
+}
+
+/// The layers whose output maxima an [`Int8Calibration`] holds, in its order.
+pub(crate) const CALIBRATED: [LayerId; 4] = [
+    LayerId::Conv1,
+    LayerId::Conv2,
+    LayerId::Conv3,
+    LayerId::Deconv4,
+];
+
+/// The int8 layers of one forward, packed for the model with stamp `packed_for`.
+pub(crate) struct Int8Trunk {
+    cal: Int8Calibration,
+    /// Per layer of [`crate::LAYERS`]: its int8 plan, and its input channels' scales.
+    layers: Vec<Option<(QLayer, Vec<f32>)>>,
+    packed_for: u64,
+}
+
+impl Int8Trunk {
+    /// Plans the int8 layers for `shapes` with calibration `cal`; every maximum must be finite and positive.
+    /// deconv5b is among them only with `dense_box_head` (the sparse head computes it otherwise).
+    pub fn new(shapes: &[LayerShape; 8], cal: Int8Calibration, dense_box_head: bool) -> Self {
+        let mut layers: Vec<Option<(QLayer, Vec<f32>)>> = (0..8).map(|_| None).collect();
+        for (id, srcs) in INT8_LAYERS {
+            if id == LayerId::Deconv5b && !dense_box_head {
+                continue;
+            }
+            let s = &shapes[id.index()];
+            let mut in_scale = Vec::with_capacity(s.cin);
+            for &src in srcs {
+                let m = cal.act_max[calibration_index(src).unwrap_or(0)];
+                in_scale.extend(std::iter::repeat_n(m / 127.0, shapes[src.index()].cout()));
+            }
+            layers[id.index()] = Some((QLayer::new(s, id.is_deconv()), in_scale));
+        }
+        Self {
+            cal,
+            layers,
+            packed_for: 0,
+        }
+    }
+
+    /// The calibration in use.
+    pub fn calibration(&self) -> Int8Calibration {
+        self.cal
+    }
+
+    /// Runs layer `id` in int8 when it is one of the trunk's, from `acts` (the outputs of the layers before
+    /// it) into `out`; returns false (and does nothing) for the other layers.
+    pub fn run(
+        &mut self,
+        id: LayerId,
+        fcn: &Fcn,
+        acts: &[Vec<f32>],
+        out: &mut [f32],
+        par: Par,
+    ) -> bool {
+        let Some((q, in_scale)) = self.layers[id.index()].as_mut() else {
+            return false;
+        };
+        if self.packed_for != fcn.stamp() {
+            let p = fcn.layer(id);
+            q.pack(&p.weight, &p.bias, in_scale);
+        }
+        let srcs = INT8_LAYERS
+            .iter()
+            .find(|l| l.0 == id)
+            .map_or(&[][..], |l| l.1);
+        let mut c0 = 0;
+        for &src in srcs {
+            let m = self.cal.act_max[calibration_index(src).unwrap_or(0)];
+            let x = &acts[src.index()];
+            q.quantize_source(x, c0, 127.0 / m);
+            c0 += x.len() / (q.plane_in());
+        }
+        q.forward(true, out, par);
+        true
+    }
+
+    /// Marks the weights packed for `fcn` (after a whole forward).
+    pub fn packed(&mut self, fcn: &Fcn) {
+        self.packed_for = fcn.stamp();
+    }
+}
