@@ -179,7 +179,7 @@ impl SparseInferenceContext {
             self.d5b.push(i);
         }
         // deconv5b at the needed cells, from concat(conv2, deconv4).
-        let acts = &mut self.fwd.acts;
+        let (acts, int8) = self.fwd.acts_and_int8();
         let (lo, hi) = acts.split_at_mut(LayerId::Deconv5b.index());
         let d5b_out = &mut hi[0];
         let b5 = &fcn.layer(LayerId::Deconv5b).bias;
@@ -187,7 +187,9 @@ impl SparseInferenceContext {
             &lo[LayerId::Conv2.index()][..],
             &lo[LayerId::Deconv4.index()][..],
         ];
-        self.d5b.run(&srcs5, b5, true, d5b_out, par);
+        if !int8.is_some_and(|q| q.run_sparse_5b(fcn, self.d5b.cells(), d5b_out, par)) {
+            self.d5b.run(&srcs5, b5, true, d5b_out, par);
+        }
         let t1 = std::time::Instant::now();
         // deconv6b at the candidates, from concat(conv1, deconv5b).
         boxes_out.fill(f32::NAN);

@@ -226,6 +226,11 @@ impl Forward {
         Ok(())
     }
 
+    /// The activations and the int8 trunk (when set), borrowed together.
+    pub fn acts_and_int8(&mut self) -> (&mut [Vec<f32>], Option<&mut Int8Trunk>) {
+        (&mut self.acts, self.int8.as_mut())
+    }
+
     /// The int8 calibration in use, if any.
     pub fn int8(&self) -> Option<Int8Calibration> {
         self.int8.as_ref().map(Int8Trunk::calibration)

@@ -59,6 +59,7 @@ pub(crate) struct QLayer {
     ho: usize,
     wo: usize,
     /// The image: `hp x wp` pixels, the input's pixel `(iy, ix)` at `(iy + top, ix + left)`.
+    hp: usize,
     wp: usize,
     top: usize,
     left: usize,
@@ -180,6 +181,7 @@ impl QLayer {
             wi: s.wi,
             ho: s.ho,
             wo: s.wo,
+            hp,
             wp,
             top,
             left,
@@ -403,6 +405,96 @@ impl QLayer {
                 }
             }
         }
+    }
+
+    /// The layer at chosen output cells only, reading the image `xq` of another layer with the same input and
+    /// geometry (deconv5b reads deconv5a's): `cells[p]` lists the cells (`oy * wo + ox`, each once) of pass `p`
+    /// (phase `(p / sw, p % sw)` of a transposed conv, as [`crate::sparse::SparseDeconv`] sorts them). Other
+    /// cells of `out` (`[cout, ho, wo]`) are not written. With `par` of degree 2 or more the tiles of 4 cells
+    /// alternate between two workers.
+    ///
+    /// # Panics
+    /// When `xq`, `cells` or `out` do not fit the layer, or a cell is not in its pass's phase.
+    pub fn forward_cells(
+        &self,
+        xq: &[u8],
+        cells: &[Vec<u32>],
+        relu: bool,
+        out: &mut [f32],
+        par: Par,
+    ) {
+        let plane = self.ho * self.wo;
+        assert!(xq.len() == self.image_len() && cells.len() == self.passes.len());
+        assert_eq!(out.len(), self.cout * plane);
+        let out = OutPtr::new(out, &mut [], plane);
+        let (cp, cop, wo) = (self.cp, self.cop, self.wo);
+        let run = |w: usize, workers: usize| {
+            let mut tile = [[0.0f32; TILE_CO]; TILE_PX];
+            let mut k = 0usize;
+            for (pi, (p, list)) in self.passes.iter().zip(cells).enumerate() {
+                let wpass = &self.wq[self.w_at[pi]..][..p.taps.len() * cp * cop];
+                let scale = &self.scale[pi * cop..][..cop];
+                for group in list.chunks(TILE_PX) {
+                    k += 1;
+                    if (k - 1) % workers != w {
+                        continue;
+                    }
+                    let bases = std::array::from_fn(|j| {
+                        let c = group[j.min(group.len() - 1)] as usize;
+                        let (oy, ox) = (c / wo, c % wo);
+                        assert!(c < plane && oy % p.oys == p.oy0 && ox % p.oxs == p.ox0);
+                        let (qy, qx) = (oy / p.oys, ox / p.oxs);
+                        ((qy * p.iys) * self.wp + qx * p.ixs) * cp
+                    });
+                    for cb in 0..cop / TILE_CO {
+                        let co0 = cb * TILE_CO;
+                        let t = Tile {
+                            x: xq,
+                            bases,
+                            taps: &p.taps,
+                            cq: cp / 4,
+                            w: &wpass[co0 * 4..],
+                            wq_stride: cop * 4,
+                        };
+                        let epi = Epilogue {
+                            scale: &scale[co0..co0 + TILE_CO],
+                            bias: &self.bias_pad[co0..co0 + TILE_CO],
+                            relu,
+                        };
+                        kernel::tile(&t, &epi, &mut tile);
+                        for (&c, v) in group.iter().zip(&tile) {
+                            for (j, &v) in v.iter().enumerate().take(self.cout.saturating_sub(co0))
+                            {
+                                // SAFETY: every cell is in one pass's list once, and each tile of cells goes to
+                                // one worker, so no other thread touches element (co, c).
+                                unsafe { out.write(co0 + j, c as usize, v) };
+                            }
+                        }
+                    }
+                }
+            }
+        };
+        if par.degree() >= 2 && cells.iter().map(Vec::len).sum::<usize>() > TILE_PX {
+            rayon::join(|| run(0, 2), || run(1, 2));
+        } else {
+            run(0, 1);
+        }
+    }
+
+    /// Length of the layer's image, `hp * wp * cp`.
+    pub fn image_len(&self) -> usize {
+        self.hp * self.wp * self.cp
+    }
+
+    /// The quantized image of the last [`QLayer::quantize_source`] calls.
+    pub fn image(&self) -> &[u8] {
+        &self.xq
+    }
+
+    /// Drops the layer's own image: it will read another layer's ([`QLayer::forward_cells`]).
+    pub fn without_image(mut self) -> Self {
+        self.xq = Vec::new();
+        self
     }
 
     /// The quantized weight of pass `pi` for `(co, ci, tap)` (the tests' integer reference).

@@ -42,6 +42,10 @@ pub(crate) struct Int8Trunk {
     /// Per layer of [`crate::LAYERS`]: its int8 plan, and its input channels' scales.
     layers: Vec<Option<(QLayer, Vec<f32>)>>,
     packed_for: u64,
+    /// With the sparse box head: deconv5b at the cells it needs, reading deconv5a's image, packed for the model
+    /// with stamp `packed_5b`.
+    sparse_5b: Option<QLayer>,
+    packed_5b: u64,
 }
 
 impl Int8Trunk {
@@ -61,11 +65,44 @@ impl Int8Trunk {
             }
             layers[id.index()] = Some((QLayer::new(s, id.is_deconv()), in_scale));
         }
+        let s5b = &shapes[LayerId::Deconv5b.index()];
+        let s5a = &shapes[LayerId::Deconv5a.index()];
+        let same_geometry = (s5a.spec.kernel, s5a.spec.stride, s5a.spec.padding, s5a.cin)
+            == (s5b.spec.kernel, s5b.spec.stride, s5b.spec.padding, s5b.cin);
+        let sparse_5b =
+            (!dense_box_head && same_geometry).then(|| QLayer::new(s5b, true).without_image());
         Self {
             cal,
             layers,
             packed_for: 0,
+            sparse_5b,
+            packed_5b: 0,
         }
+    }
+
+    /// deconv5b in int8 at the cells `cells` lists by phase ([`crate::sparse::SparseDeconv::cells`]), from
+    /// deconv5a's image of the same forward, into `out` (`[cout, ho, wo]`; other cells untouched). Returns false
+    /// (and does nothing) when this trunk has no sparse deconv5b (deconv5b's geometry differs from deconv5a's).
+    pub fn run_sparse_5b(
+        &mut self,
+        fcn: &Fcn,
+        cells: &[Vec<u32>],
+        out: &mut [f32],
+        par: Par,
+    ) -> bool {
+        let (Some(q), Some((image, in_scale))) = (
+            self.sparse_5b.as_mut(),
+            self.layers[LayerId::Deconv5a.index()].as_ref(),
+        ) else {
+            return false;
+        };
+        if self.packed_5b != fcn.stamp() {
+            let p = fcn.layer(LayerId::Deconv5b);
+            q.pack(&p.weight, &p.bias, in_scale);
+            self.packed_5b = fcn.stamp();
+        }
+        q.forward_cells(image.image(), cells, true, out, par);
+        true
     }
 
     /// The calibration in use.

@@ -171,6 +171,11 @@ impl SparseDeconv {
         self.cells[p].push(k as u32);
     }
 
+    /// The cells of this run by phase (`ry * sw + rx`), each once.
+    pub fn cells(&self) -> &[Vec<u32>] {
+        &self.cells
+    }
+
     /// Number of cells of this run.
     pub fn len(&self) -> usize {
         self.cells.iter().map(Vec::len).sum()

@@ -11,8 +11,9 @@ fn median_fg(obj: &[f32]) -> f32 {
 }
 
 /// Sparse and dense forwards of one model and input: the objectness is identical, the box map agrees at every
-/// candidate cell (all 24 + 2 channels) and is NaN at every other cell.
-fn sparse_equals_dense(config: FcnConfig, h: usize, w: usize, par: Par) {
+/// candidate cell (all 24 + 2 channels) and is NaN at every other cell. With `int8`, both run the int8 trunk
+/// with one calibration (the sparse head's deconv5b in int8 at its cells, the dense one's everywhere).
+fn sparse_equals_dense(config: FcnConfig, h: usize, w: usize, par: Par, int8: bool) {
     let n = h * w;
     let fcn = Fcn::init(config, 5).unwrap();
     let input = noise(2 * n, 9);
@@ -21,9 +22,14 @@ fn sparse_equals_dense(config: FcnConfig, h: usize, w: usize, par: Par) {
         .map(|&v| (v > -0.6) as u8 as f32)
         .collect();
     let mut dense = InferenceContext::new(fcn.config(), 1, h, w).unwrap();
+    let mut sparse = SparseInferenceContext::new(fcn.config(), h, w).unwrap();
+    if int8 {
+        let cal = sparse.calibrate_int8(&fcn, &[&input], Par::Seq).unwrap();
+        dense.set_int8(Some(cal)).unwrap();
+        sparse.set_int8(Some(cal)).unwrap();
+    }
     let want = dense.forward(&fcn, &input, Par::Seq).unwrap();
     let thr = median_fg(want.objectness);
-    let mut sparse = SparseInferenceContext::new(fcn.config(), h, w).unwrap();
     let (lo, lb) = sparse.output_lens();
     assert_eq!((lo, lb), (want.objectness.len(), want.boxes.len()));
     let (mut obj, mut boxes) = (vec![0.0; lo], vec![0.0; lb]);
@@ -70,14 +76,16 @@ fn sparse_equals_dense(config: FcnConfig, h: usize, w: usize, par: Par) {
 #[test]
 fn sparse_box_head_equals_dense_at_every_candidate() {
     // The default network (front/rear head, deconv5a+5b paired in the dense path) at the service's size.
-    sparse_equals_dense(FcnConfig::default(), 64, 512, Par::Seq);
-    sparse_equals_dense(FcnConfig::default(), 64, 512, Par::rayon(2));
+    for int8 in [false, true] {
+        sparse_equals_dense(FcnConfig::default(), 64, 512, Par::Seq, int8);
+        sparse_equals_dense(FcnConfig::default(), 64, 512, Par::rayon(2), int8);
+    }
     // Without the front/rear head, unpaired deconv5a/5b, a small map.
     let mut c = FcnConfig::default();
     c.deconv6b.out_channels = crate::BOX_CHANNELS;
     c.deconv5b.kernel = [2, 2];
     c.deconv5b.padding = [0, 0];
-    sparse_equals_dense(c, 16, 64, Par::Seq);
+    sparse_equals_dense(c, 16, 64, Par::Seq, false);
 }
 
 #[test]

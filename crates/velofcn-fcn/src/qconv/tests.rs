@@ -192,3 +192,42 @@ fn quantize_rounds_clamps_and_zeroes_nan() {
         }
     }
 }
+
+/// At chosen cells, sorted by phase as the sparse head sorts them, the layer gives the dense int8 values bit
+/// for bit and leaves every other cell alone, at 1 and 2 workers; a layer without its own image reads another's.
+#[test]
+fn forward_cells_equals_the_dense_layer_at_those_cells() {
+    let s = shape(true, 20, 19, [4, 4], [2, 2], [1, 1], [6, 9]);
+    let w = noise(s.weight_len(), 11);
+    let b = noise(s.cout(), 12);
+    let x: Vec<f32> = noise(s.cin * s.hi * s.wi, 13)
+        .iter()
+        .map(|v| v.abs())
+        .collect();
+    let mut q = QLayer::new(&s, true);
+    q.pack(&w, &b, &vec![0.01; s.cin]);
+    q.quantize_source(&x, 0, 100.0);
+    let plane = s.ho * s.wo;
+    let mut dense = vec![0.0; s.cout() * plane];
+    q.forward(true, &mut dense, Par::Seq);
+    let [sh, sw] = s.spec.stride;
+    let mut cells: Vec<Vec<u32>> = vec![Vec::new(); sh * sw];
+    let chosen: Vec<usize> = (0..plane).filter(|k| (k * 7919) % 5 < 2).collect();
+    for &k in &chosen {
+        let (oy, ox) = (k / s.wo, k % s.wo);
+        cells[(oy % sh) * sw + ox % sw].push(k as u32);
+    }
+    let mut other = QLayer::new(&s, true).without_image();
+    other.pack(&w, &b, &vec![0.01; s.cin]);
+    for par in [Par::Seq, Par::rayon(2)] {
+        let mut got = vec![f32::NAN; dense.len()];
+        other.forward_cells(q.image(), &cells, true, &mut got, par);
+        for (i, (g, d)) in got.iter().zip(&dense).enumerate() {
+            if chosen.contains(&(i % plane)) {
+                assert_eq!(g.to_bits(), d.to_bits(), "cell {i}");
+            } else {
+                assert!(g.is_nan(), "cell {i} was written");
+            }
+        }
+    }
+}
