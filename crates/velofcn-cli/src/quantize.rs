@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use anyhow::bail;
 use indicatif::{ProgressBar, ProgressStyle};
 use velofcn_config::PipelineConfig;
-use velofcn_fcn::{Fcn, SparseInferenceContext};
+use velofcn_fcn::{Fcn, InferenceContext};
 use velofcn_geom::Projector;
 use velofcn_sim::{SimConfig, Simulator};
 
@@ -16,9 +16,10 @@ const REFUSED_SEEDS: [u64; 2] = [7, 1];
 /// Calibrate the int8 trunk of a model (`[infer] precision = "int8"`).
 ///
 /// Simulates FRAMES scans of SEED, projects them with the pipeline's `[projection]`, runs the model's f32
-/// forward on each and prints the largest output of conv1, conv2, conv3 and deconv4 over them all: the
+/// forward on each and prints the largest output of conv1, conv2, conv3, deconv4 and deconv5b over them all: the
 /// `[infer] int8_act_max` to paste into the pipeline TOML beside `precision = "int8"`. infer then quantizes each
-/// of those outputs with scale max / 127 (u8, 0..127) where conv2, conv3, deconv4 and deconv5a read them.
+/// of those outputs with scale max / 127 (u8, 0..127) where the int8 layers (conv2 to deconv6b, but deconv6a)
+/// read them.
 /// The values belong to the model, as `[detect.confidence]` does: rerun after a retrain.
 #[derive(clap::Args, Debug)]
 #[command(verbatim_doc_comment)]
@@ -79,15 +80,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         bar.inc(1);
     }
     bar.finish_and_clear();
-    let mut ctx = SparseInferenceContext::new(fcn.config(), rows, cols)?;
+    let mut ctx = InferenceContext::new(fcn.config(), 1, rows, cols)?;
     let refs: Vec<&[f32]> = maps.iter().map(Vec::as_slice).collect();
     let cal = ctx.calibrate_int8(&fcn, &refs, velofcn_fcn::par_for(args.threads))?;
     let m = cal.act_max;
     println!("precision = \"int8\"");
     println!(
-        "int8_act_max = [{:.4}, {:.4}, {:.4}, {:.4}]  # conv1, conv2, conv3, deconv4: maxima over {} frames of \
-         seed {} (velofcn quantize)",
-        m[0], m[1], m[2], m[3], args.frames, args.seed
+        "int8_act_max = [{:.4}, {:.4}, {:.4}, {:.4}, {:.4}]  # conv1, conv2, conv3, deconv4, deconv5b: maxima \
+         over {} frames of seed {} (velofcn quantize)",
+        m[0], m[1], m[2], m[3], m[4], args.frames, args.seed
     );
     Ok(())
 }

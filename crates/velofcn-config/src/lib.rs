@@ -66,9 +66,8 @@ pub enum Precision {
     /// f32 everywhere.
     #[default]
     F32,
-    /// conv2, conv3, deconv4 and deconv5a (and deconv5b with `box_head = "dense"`) in int8 (u8
-    /// activations, s8 weights, i32 sums) with the `int8_act_max` calibration (`velofcn quantize`); conv1,
-    /// deconv6a and deconv6b f32.
+    /// conv2, conv3, deconv4, deconv5a, deconv5b and deconv6b in int8 (u8 activations, s8 weights, i32 sums)
+    /// with the `int8_act_max` calibration (`velofcn quantize`); conv1 and deconv6a f32.
     Int8,
 }
 
@@ -80,10 +79,10 @@ pub struct InferConfig {
     pub box_head: BoxHead,
     /// The trunk's arithmetic. Default `f32`.
     pub precision: Precision,
-    /// With `precision = "int8"`: the largest outputs of conv1, conv2, conv3 and deconv4 on calibration
+    /// With `precision = "int8"`: the largest outputs of conv1, conv2, conv3, deconv4 and deconv5b on calibration
     /// frames of the configured model, each > 0 (`velofcn quantize` prints them). Model-specific, like
     /// `[detect.confidence]`.
-    pub int8_act_max: [f32; 4],
+    pub int8_act_max: [f32; 5],
     /// Milliseconds before (and after) the next point map is due, predicted from the stream's period, during
     /// which infer keeps its cores busy instead of sleeping (0 to 50; 0, the default: off). A core that has
     /// slept most of a 100 ms frame period runs the network slower until its clock is back up; see
@@ -343,7 +342,7 @@ impl PipelineConfig {
 
     /// The int8 trunk's calibration maxima when `[infer] precision = "int8"`, `None` for f32: with
     /// `velofcn_fcn::Int8Calibration`, the argument of `BoxHeadContext::set_int8`.
-    pub fn int8_act_max(&self) -> Option<[f32; 4]> {
+    pub fn int8_act_max(&self) -> Option<[f32; 5]> {
         (self.infer.precision == Precision::Int8).then_some(self.infer.int8_act_max)
     }
     /// Reads, parses and validates `path`.
@@ -562,14 +561,15 @@ mod tests {
     fn int8_precision_parses_and_needs_positive_maxima() {
         let file = Path::new("config/pipeline.toml");
         let c = PipelineConfig::parse(
-            "[infer]\nprecision = \"int8\"\nint8_act_max = [2.5, 3.0, 8.0, 9.5]\n",
+            "[infer]\nprecision = \"int8\"\nint8_act_max = [2.5, 3.0, 8.0, 9.5, 4.0]\n",
         )
         .unwrap();
         c.validate(file).unwrap();
-        assert_eq!(c.int8_act_max(), Some([2.5, 3.0, 8.0, 9.5]));
+        assert_eq!(c.int8_act_max(), Some([2.5, 3.0, 8.0, 9.5, 4.0]));
         assert_eq!(PipelineConfig::default().int8_act_max(), None);
         // The maxima are read only with int8; missing ones are zeros, an error then.
-        let f32s = PipelineConfig::parse("[infer]\nint8_act_max = [0.0, 0.0, 0.0, 0.0]\n").unwrap();
+        let f32s =
+            PipelineConfig::parse("[infer]\nint8_act_max = [0.0, 0.0, 0.0, 0.0, 0.0]\n").unwrap();
         f32s.validate(file).unwrap();
         let e = PipelineConfig::parse("[infer]\nprecision = \"int8\"\n")
             .unwrap()

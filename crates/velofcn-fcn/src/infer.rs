@@ -41,6 +41,40 @@ impl InferenceContext {
         self.fwd.set_int8(cal)
     }
 
+    /// The int8 calibration of `fcn` on `inputs` (each `[1, 2, h, w]`; a batch-1 context): the largest
+    /// output of conv1, conv2, conv3, deconv4 and deconv5b over the f32 forwards of them all. The context's own
+    /// setting is kept.
+    ///
+    /// Errors: no input, a context of batch other than 1, an input of the wrong length, or a model of another
+    /// config.
+    pub fn calibrate_int8(
+        &mut self,
+        fcn: &Fcn,
+        inputs: &[&[f32]],
+        par: Par,
+    ) -> Result<crate::Int8Calibration> {
+        if inputs.is_empty() || self.fwd.batch != 1 {
+            return Err(crate::Error::Config(
+                "int8 calibration needs at least one map and a context of batch 1".into(),
+            ));
+        }
+        let kept = self.fwd.int8();
+        self.fwd.set_int8(None)?;
+        let mut act_max = [0.0f32; 5];
+        let mut res = Ok(());
+        for x in inputs {
+            res = self.fwd.run(fcn, x, par);
+            if res.is_err() {
+                break;
+            }
+            for (m, v) in act_max.iter_mut().zip(self.fwd.trunk_max()) {
+                *m = m.max(v);
+            }
+        }
+        self.fwd.set_int8(kept)?;
+        res.map(|()| crate::Int8Calibration { act_max })
+    }
+
     /// `(batch, h, w)` this context was built for.
     pub fn dims(&self) -> (usize, usize, usize) {
         (self.fwd.batch, self.fwd.h, self.fwd.w)

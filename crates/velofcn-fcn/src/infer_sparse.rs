@@ -78,8 +78,9 @@ impl SparseInferenceContext {
         self.fwd.int8()
     }
 
-    /// The int8 calibration of `fcn` on `inputs` (each `[1, 2, h, w]`): the largest output of conv1, conv2,
-    /// conv3 and deconv4 over the f32 forwards of them all. The context's own setting is kept.
+    /// The int8 calibration of `fcn` on `inputs` (each `[1, 2, h, w]`):
+    /// [`crate::InferenceContext::calibrate_int8`] on a dense context of this one's size (allocated for the
+    /// call). The context's own setting is kept.
     ///
     /// Errors: no input, an input of the wrong length, or a model of another config.
     pub fn calibrate_int8(
@@ -88,26 +89,8 @@ impl SparseInferenceContext {
         inputs: &[&[f32]],
         par: Par,
     ) -> Result<Int8Calibration> {
-        if inputs.is_empty() {
-            return Err(crate::Error::Config(
-                "int8 calibration needs at least one map".into(),
-            ));
-        }
-        let kept = self.fwd.int8();
-        self.fwd.set_int8(None)?;
-        let mut act_max = [0.0f32; 4];
-        let mut res = Ok(());
-        for x in inputs {
-            res = self.fwd.run(fcn, x, par);
-            if res.is_err() {
-                break;
-            }
-            for (m, v) in act_max.iter_mut().zip(self.fwd.trunk_max()) {
-                *m = m.max(v);
-            }
-        }
-        self.fwd.set_int8(kept)?;
-        res.map(|()| Int8Calibration { act_max })
+        let (h, w) = self.dims();
+        crate::InferenceContext::new(&self.fwd.config, 1, h, w)?.calibrate_int8(fcn, inputs, par)
     }
 
     /// Wall time of each layer (in [`crate::LAYERS`] order) during the last forward, seconds: deconv5b's and
@@ -187,7 +170,11 @@ impl SparseInferenceContext {
             &lo[LayerId::Conv2.index()][..],
             &lo[LayerId::Deconv4.index()][..],
         ];
-        if !int8.is_some_and(|q| q.run_sparse_5b(fcn, self.d5b.cells(), d5b_out, par)) {
+        let mut int8 = int8;
+        if !int8
+            .as_deref_mut()
+            .is_some_and(|q| q.run_sparse_5b(fcn, self.d5b.cells(), d5b_out, par))
+        {
             self.d5b.run(&srcs5, b5, true, d5b_out, par);
         }
         let t1 = std::time::Instant::now();
@@ -198,7 +185,14 @@ impl SparseInferenceContext {
             &acts[LayerId::Conv1.index()][..],
             &acts[LayerId::Deconv5b.index()][..],
         ];
-        self.d6b.run(&srcs6, b6, false, boxes_out, par);
+        let read = self.d5b.cells();
+        let sparse_6b = int8.is_some_and(|q| {
+            let (c1, d5b) = (srcs6[0], srcs6[1]);
+            q.run_sparse_6b(fcn, c1, d5b, read, self.d6b.cells(), boxes_out, par)
+        });
+        if !sparse_6b {
+            self.d6b.run(&srcs6, b6, false, boxes_out, par);
+        }
         if self.fwd.config.has_heading() {
             let (front, back) = boxes_out[BOX_CHANNELS * n..].split_at_mut(n);
             for &k in &self.cand {

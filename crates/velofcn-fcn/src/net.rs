@@ -236,9 +236,9 @@ impl Forward {
         self.int8.as_ref().map(Int8Trunk::calibration)
     }
 
-    /// The largest output of conv1, conv2, conv3 and deconv4 in the last run (what an [`Int8Calibration`]
-    /// holds).
-    pub fn trunk_max(&self) -> [f32; 4] {
+    /// The largest output of conv1, conv2, conv3, deconv4 and deconv5b in the last run (what an
+    /// [`Int8Calibration`] holds); deconv5b's only when this forward computes it (the dense box head).
+    pub fn trunk_max(&self) -> [f32; 5] {
         crate::quant::CALIBRATED
             .map(|id| self.acts[id.index()].iter().fold(0.0f32, |a, &v| a.max(v)))
     }

@@ -19,12 +19,12 @@ mod tests;
 
 use kernel::{Epilogue, TILE_CO, TILE_PX, Tile};
 
-/// The calibrated maximum of each int8 layer's sources, the outputs of conv1, conv2, conv3 and deconv4 (in
-/// that order), after their ReLU. Each source is quantized with scale `max / 127`.
+/// The calibrated maximum of each int8 layer's sources, the outputs of conv1, conv2, conv3, deconv4 and
+/// deconv5b (in that order), after their ReLU. Each source is quantized with scale `max / 127`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Int8Calibration {
-    /// Maximum of conv1's, conv2's, conv3's and deconv4's outputs over the calibration maps.
-    pub act_max: [f32; 4],
+    /// Maximum of conv1's, conv2's, conv3's, deconv4's and deconv5b's outputs over the calibration maps.
+    pub act_max: [f32; 5],
 }
 
 /// One output phase: output pixels `(oy0 + r*oys, ox0 + c*oxs)` for `r < rows, c < cols`, whose first tap
@@ -306,6 +306,32 @@ impl QLayer {
         }
     }
 
+    /// Quantizes the input cells `cells` (`iy * wi + ix`) of one source `x` (`[c, hi, wi]`) into input
+    /// channels `c0..c0 + c`, as [`QLayer::quantize_source`] does for every cell; the image's other cells keep
+    /// what they held.
+    ///
+    /// # Panics
+    /// When `x` is not whole planes, reaches past the layer's input channels, or a cell is outside the plane.
+    pub fn quantize_cells(
+        &mut self,
+        x: &[f32],
+        c0: usize,
+        inv_scale: f32,
+        cells: impl Iterator<Item = usize>,
+    ) {
+        let plane = self.hi * self.wi;
+        let c = x.len() / plane;
+        assert!(x.len() == c * plane && c0 + c <= self.cin);
+        for k in cells {
+            assert!(k < plane, "cell {k} outside the plane");
+            let (iy, ix) = (k / self.wi, k % self.wi);
+            let base = ((iy + self.top) * self.wp + ix + self.left) * self.cp + c0;
+            for (ci, d) in self.xq[base..base + c].iter_mut().enumerate() {
+                *d = (x[ci * plane + k] * inv_scale + 0.5).clamp(0.0, 127.0) as u8;
+            }
+        }
+    }
+
     /// The layer on the quantized image into `out` (`[cout, ho, wo]`), `relu` after the bias; with `par` of
     /// degree 2 or more the output rows are split between two workers.
     ///
@@ -354,8 +380,6 @@ impl QLayer {
         let mut tile = [[0.0f32; TILE_CO]; TILE_PX];
         for pi in passes.clone() {
             let p = &self.passes[pi];
-            let wpass = &self.wq[self.w_at[pi]..][..p.taps.len() * cp * cop];
-            let scale = &self.scale[pi * cop..][..cop];
             for cb in 0..cop / TILE_CO {
                 let co0 = cb * TILE_CO;
                 let n_co = TILE_CO.min(self.cout - co0);
@@ -364,20 +388,7 @@ impl QLayer {
                         let c = (c0 + k).min(p.cols - 1);
                         ((r * p.iys) * self.wp + c * p.ixs) * cp
                     });
-                    let t = Tile {
-                        x: &self.xq,
-                        bases,
-                        taps: &p.taps,
-                        cq: cp / 4,
-                        w: &wpass[co0 * 4..],
-                        wq_stride: cop * 4,
-                    };
-                    let epi = Epilogue {
-                        scale: &scale[co0..co0 + TILE_CO],
-                        bias: &self.bias_pad[co0..co0 + TILE_CO],
-                        relu,
-                    };
-                    kernel::tile(&t, &epi, &mut tile);
+                    self.tile(pi, &self.xq, bases, co0, relu, &mut tile);
                     for (k, v) in tile.iter().enumerate().take(p.cols - c0) {
                         let ox = p.ox0 + (c0 + k) * p.oxs;
                         for (j, &v) in v.iter().enumerate().take(n_co) {
@@ -432,8 +443,6 @@ impl QLayer {
             let mut tile = [[0.0f32; TILE_CO]; TILE_PX];
             let mut k = 0usize;
             for (pi, (p, list)) in self.passes.iter().zip(cells).enumerate() {
-                let wpass = &self.wq[self.w_at[pi]..][..p.taps.len() * cp * cop];
-                let scale = &self.scale[pi * cop..][..cop];
                 for group in list.chunks(TILE_PX) {
                     k += 1;
                     if (k - 1) % workers != w {
@@ -448,20 +457,7 @@ impl QLayer {
                     });
                     for cb in 0..cop / TILE_CO {
                         let co0 = cb * TILE_CO;
-                        let t = Tile {
-                            x: xq,
-                            bases,
-                            taps: &p.taps,
-                            cq: cp / 4,
-                            w: &wpass[co0 * 4..],
-                            wq_stride: cop * 4,
-                        };
-                        let epi = Epilogue {
-                            scale: &scale[co0..co0 + TILE_CO],
-                            bias: &self.bias_pad[co0..co0 + TILE_CO],
-                            relu,
-                        };
-                        kernel::tile(&t, &epi, &mut tile);
+                        self.tile(pi, xq, bases, co0, relu, &mut tile);
                         for (&c, v) in group.iter().zip(&tile) {
                             for (j, &v) in v.iter().enumerate().take(self.cout.saturating_sub(co0))
                             {
@@ -479,6 +475,35 @@ impl QLayer {
         } else {
             run(0, 1);
         }
+    }
+
+    /// The 4 x 16 tile of pass `pi` at the pixels `bases` of image `xq`, output channels `co0..co0 + 16`,
+    /// through the epilogue, into `out`.
+    fn tile(
+        &self,
+        pi: usize,
+        xq: &[u8],
+        bases: [usize; TILE_PX],
+        co0: usize,
+        relu: bool,
+        out: &mut [[f32; TILE_CO]; TILE_PX],
+    ) {
+        let (p, cp, cop) = (&self.passes[pi], self.cp, self.cop);
+        let wpass = &self.wq[self.w_at[pi]..][..p.taps.len() * cp * cop];
+        let t = Tile {
+            x: xq,
+            bases,
+            taps: &p.taps,
+            cq: cp / 4,
+            w: &wpass[co0 * 4..],
+            wq_stride: cop * 4,
+        };
+        let epi = Epilogue {
+            scale: &self.scale[pi * cop + co0..][..TILE_CO],
+            bias: &self.bias_pad[co0..co0 + TILE_CO],
+            relu,
+        };
+        kernel::tile(&t, &epi, out);
     }
 
     /// Length of the layer's image, `hp * wp * cp`.

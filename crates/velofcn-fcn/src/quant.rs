@@ -1,7 +1,8 @@
-//! The int8 trunk of inference: conv2, conv3, deconv4 and deconv5a (and deconv5b where the box head is
-//! dense) as [`QLayer`]s ([`crate::qconv`]), each quantizing its sources with their calibrated maxima. conv1,
-//! deconv6a and deconv6b stay f32, and every layer still writes its f32 output, so the rest of the forward (the
-//! sparse head's reads of conv2 and deconv4 included) is unchanged.
+//! The int8 layers of inference: conv2, conv3, deconv4, deconv5a, deconv5b and deconv6b as [`QLayer`]s
+//! ([`crate::qconv`]), each quantizing its sources with their calibrated maxima. With the dense box head they
+//! run in the forward's loop; with the sparse head deconv5b and deconv6b run at the sparse head's cells
+//! ([`Int8Trunk::run_sparse_5b`], [`Int8Trunk::run_sparse_6b`]). conv1 and deconv6a stay f32, and every layer
+//! still writes its f32 output, so the rest of the forward (the sparse head's reads included) is unchanged.
 
 use crate::config::{LayerId, LayerShape};
 use crate::model::Fcn;
@@ -9,13 +10,33 @@ use crate::qconv::{Int8Calibration, QLayer};
 use faer::Par;
 
 /// The layers run in int8 and the sources of each, concatenated in this order.
-const INT8_LAYERS: [(LayerId, &[LayerId]); 5] = [
+const INT8_LAYERS: [(LayerId, &[LayerId]); 6] = [
     (LayerId::Conv2, &[LayerId::Conv1]),
     (LayerId::Conv3, &[LayerId::Conv2]),
     (LayerId::Deconv4, &[LayerId::Conv3]),
     (LayerId::Deconv5a, &[LayerId::Conv2, LayerId::Deconv4]),
     (LayerId::Deconv5b, &[LayerId::Conv2, LayerId::Deconv4]),
+    (LayerId::Deconv6b, &[LayerId::Conv1, LayerId::Deconv5b]),
 ];
+
+/// The layers the forward's loop runs only with the dense box head (the sparse head runs them at its cells).
+fn box_head_layer(id: LayerId) -> bool {
+    matches!(id, LayerId::Deconv5b | LayerId::Deconv6b)
+}
+
+/// The input channels' scales of layer `id`: each source's maximum / 127 over its channels.
+fn input_scales(id: LayerId, shapes: &[LayerShape; 8], cal: &Int8Calibration) -> Vec<f32> {
+    let srcs = INT8_LAYERS
+        .iter()
+        .find(|l| l.0 == id)
+        .map_or(&[][..], |l| l.1);
+    let mut in_scale = Vec::with_capacity(shapes[id.index()].cin);
+    for &src in srcs {
+        let m = cal.act_max[calibration_index(src).unwrap_or(0)];
+        in_scale.extend(std::iter::repeat_n(m / 127.0, shapes[src.index()].cout()));
+    }
+    in_scale
+}
 
 /// Index in [`Int8Calibration::act_max`] of a source layer.
 fn calibration_index(id: LayerId) -> Option<usize> {
@@ -24,16 +45,18 @@ fn calibration_index(id: LayerId) -> Option<usize> {
         LayerId::Conv2 => Some(1),
         LayerId::Conv3 => Some(2),
         LayerId::Deconv4 => Some(3),
+        LayerId::Deconv5b => Some(4),
         _ => None,
     }
 }
 
 /// The layers whose output maxima an [`Int8Calibration`] holds, in its order.
-pub(crate) const CALIBRATED: [LayerId; 4] = [
+pub(crate) const CALIBRATED: [LayerId; 5] = [
     LayerId::Conv1,
     LayerId::Conv2,
     LayerId::Conv3,
     LayerId::Deconv4,
+    LayerId::Deconv5b,
 ];
 
 /// The int8 layers of one forward, packed for the model with stamp `packed_for`.
@@ -46,24 +69,24 @@ pub(crate) struct Int8Trunk {
     /// with stamp `packed_5b`.
     sparse_5b: Option<QLayer>,
     packed_5b: u64,
+    /// With the sparse box head: deconv6b at the candidates, on its own image of conv1 and of deconv5b's
+    /// computed cells, packed for the model with stamp `packed_6b`.
+    sparse_6b: Option<(QLayer, Vec<f32>)>,
+    packed_6b: u64,
 }
 
 impl Int8Trunk {
     /// Plans the int8 layers for `shapes` with calibration `cal`; every maximum must be finite and positive.
-    /// deconv5b is among them only with `dense_box_head` (the sparse head computes it otherwise).
+    /// With `dense_box_head` deconv5b and deconv6b run in the forward's loop; otherwise the sparse head runs
+    /// them at its cells.
     pub fn new(shapes: &[LayerShape; 8], cal: Int8Calibration, dense_box_head: bool) -> Self {
         let mut layers: Vec<Option<(QLayer, Vec<f32>)>> = (0..8).map(|_| None).collect();
-        for (id, srcs) in INT8_LAYERS {
-            if id == LayerId::Deconv5b && !dense_box_head {
+        for (id, _) in INT8_LAYERS {
+            if box_head_layer(id) && !dense_box_head {
                 continue;
             }
-            let s = &shapes[id.index()];
-            let mut in_scale = Vec::with_capacity(s.cin);
-            for &src in srcs {
-                let m = cal.act_max[calibration_index(src).unwrap_or(0)];
-                in_scale.extend(std::iter::repeat_n(m / 127.0, shapes[src.index()].cout()));
-            }
-            layers[id.index()] = Some((QLayer::new(s, id.is_deconv()), in_scale));
+            let q = QLayer::new(&shapes[id.index()], id.is_deconv());
+            layers[id.index()] = Some((q, input_scales(id, shapes, &cal)));
         }
         let s5b = &shapes[LayerId::Deconv5b.index()];
         let s5a = &shapes[LayerId::Deconv5a.index()];
@@ -71,12 +94,21 @@ impl Int8Trunk {
             == (s5b.spec.kernel, s5b.spec.stride, s5b.spec.padding, s5b.cin);
         let sparse_5b =
             (!dense_box_head && same_geometry).then(|| QLayer::new(s5b, true).without_image());
+        let sparse_6b = (!dense_box_head).then(|| {
+            let id = LayerId::Deconv6b;
+            (
+                QLayer::new(&shapes[id.index()], true),
+                input_scales(id, shapes, &cal),
+            )
+        });
         Self {
             cal,
             layers,
             packed_for: 0,
             sparse_5b,
             packed_5b: 0,
+            sparse_6b,
+            packed_6b: 0,
         }
     }
 
@@ -138,7 +170,43 @@ impl Int8Trunk {
             q.quantize_source(x, c0, 127.0 / m);
             c0 += x.len() / (q.plane_in());
         }
-        q.forward(true, out, par);
+        q.forward(crate::net::has_relu(id), out, par);
+        true
+    }
+
+    /// deconv6b in int8 at the candidates `cells` lists by phase ([`crate::sparse::SparseDeconv::cells`]) into
+    /// `out` (`[cout, h, w]`; other cells untouched), from conv1's output and deconv5b's at the cells `read`
+    /// (every cell a candidate reads; the others are not quantized). Returns false (and does nothing) when this
+    /// trunk has no sparse deconv6b (the dense box head).
+    #[allow(clippy::too_many_arguments)]
+    pub fn run_sparse_6b(
+        &mut self,
+        fcn: &Fcn,
+        conv1: &[f32],
+        deconv5b: &[f32],
+        read: &[Vec<u32>],
+        cells: &[Vec<u32>],
+        out: &mut [f32],
+        par: Par,
+    ) -> bool {
+        let Some((q, in_scale)) = self.sparse_6b.as_mut() else {
+            return false;
+        };
+        if self.packed_6b != fcn.stamp() {
+            let p = fcn.layer(LayerId::Deconv6b);
+            q.pack(&p.weight, &p.bias, in_scale);
+            self.packed_6b = fcn.stamp();
+        }
+        let (m1, m5b) = (self.cal.act_max[0], self.cal.act_max[4]);
+        q.quantize_source(conv1, 0, 127.0 / m1);
+        let c0 = conv1.len() / q.plane_in();
+        q.quantize_cells(
+            deconv5b,
+            c0,
+            127.0 / m5b,
+            read.iter().flatten().map(|&k| k as usize),
+        );
+        q.forward_cells(q.image(), cells, false, out, par);
         true
     }
 

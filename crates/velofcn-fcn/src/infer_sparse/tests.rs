@@ -217,7 +217,7 @@ fn bad_int8_settings_are_errors() {
     assert!(ctx.calibrate_int8(&fcn, &[&short], Par::Seq).is_err());
     for bad in [0.0, -1.0, f32::NAN, f32::INFINITY] {
         let cal = Int8Calibration {
-            act_max: [1.0, bad, 1.0, 1.0],
+            act_max: [1.0, bad, 1.0, 1.0, 1.0],
         };
         assert!(
             matches!(ctx.set_int8(Some(cal)), Err(Error::Config(_))),
@@ -226,7 +226,7 @@ fn bad_int8_settings_are_errors() {
     }
     assert_eq!(ctx.int8(), None);
     let mut batch2 = crate::InferenceContext::new(fcn.config(), 2, 8, 16).unwrap();
-    let cal = Int8Calibration { act_max: [1.0; 4] };
+    let cal = Int8Calibration { act_max: [1.0; 5] };
     assert!(matches!(batch2.set_int8(Some(cal)), Err(Error::Config(_))));
     assert!(batch2.set_int8(None).is_ok());
 }
