@@ -247,12 +247,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let (frames, suffix) = match stage {
         Some(stage) => {
             eprintln!(
-                "detection stage: {}; box head: {}",
+                "detection stage: {}; box head: {}; network: {}",
                 stage.label,
                 if stage.sparse.is_some() {
                     "sparse (the candidate cells)"
                 } else {
                     "dense"
+                },
+                match stage.int8 {
+                    Some(_) => "int8 layers ([infer] precision = \"int8\")",
+                    None => "f32",
                 }
             );
             (run_model(&args, &stage, &name)?, stage.suffix)
