@@ -202,12 +202,12 @@ impl LayerShape {
     }
 }
 
-fn conv_out(n: usize, k: usize, s: usize, p: usize) -> Option<usize> {
+pub(crate) fn conv_out(n: usize, k: usize, s: usize, p: usize) -> Option<usize> {
     let padded = n + 2 * p;
     (s > 0 && k > 0 && padded >= k).then(|| (padded - k) / s + 1)
 }
 
-fn deconv_out(n: usize, k: usize, s: usize, p: usize) -> Option<usize> {
+pub(crate) fn deconv_out(n: usize, k: usize, s: usize, p: usize) -> Option<usize> {
     if n == 0 || s == 0 || k == 0 {
         return None;
     }

@@ -10,6 +10,7 @@
 //! `y = bias + scale[co] * sum Wq xq` approximates the f32 layer, written in place as f32 NCHW with its ReLU.
 
 use crate::config::LayerShape;
+use crate::sparse::taps_1d;
 use crate::subpixel::OutPtr;
 use faer::Par;
 
@@ -80,12 +81,10 @@ pub(crate) struct QLayer {
     rowbuf: Vec<f32>,
 }
 
-/// Taps `(k, d)` of one dimension of a transposed conv's phase `r`: kernel index `k` reads input `q + d`.
-fn phase_taps(r: usize, k: usize, s: usize, p: usize) -> Vec<(usize, isize)> {
-    (0..k)
-        .filter(|&kk| (r + p + s * k - kk).is_multiple_of(s))
-        .map(|kk| (kk, (r as isize + p as isize - kk as isize) / s as isize))
-        .collect()
+/// One activation (at least 0) as a byte: `min(127, round(v * inv_scale))`; negatives and NaN give 0.
+#[inline]
+fn quantize(v: f32, inv_scale: f32) -> u8 {
+    (v * inv_scale + 0.5).clamp(0.0, 127.0) as u8
 }
 
 impl QLayer {
@@ -116,8 +115,8 @@ impl QLayer {
         } else {
             let count =
                 |r: usize, o: usize, st: usize| if r < o { (o - r).div_ceil(st) } else { 0 };
-            let ty: Vec<_> = (0..sh).map(|r| phase_taps(r, kh, sh, ph)).collect();
-            let tx: Vec<_> = (0..sw).map(|r| phase_taps(r, kw, sw, pw)).collect();
+            let ty: Vec<_> = (0..sh).map(|r| taps_1d(r, kh, sh, ph)).collect();
+            let tx: Vec<_> = (0..sw).map(|r| taps_1d(r, kw, sw, pw)).collect();
             let lo =
                 |t: &[Vec<(usize, isize)>]| t.iter().flatten().map(|p| -p.1).max().unwrap_or(0);
             (top, left) = (lo(&ty).max(0) as usize, lo(&tx).max(0) as usize);
@@ -260,8 +259,7 @@ impl QLayer {
         let c = x.len() / plane;
         assert!(x.len() == c * plane && c0 + c <= self.cin);
         let (cp, wi, wp, top, left) = (self.cp, self.wi, self.wp, self.top, self.left);
-        let q = |v: f32| (v * inv_scale + 0.5).clamp(0.0, 127.0) as u8;
-        // The same value as `q`, as a lane of a 4-channel word: max(0) also takes NaN to 0, so the value is
+        // The same value as `quantize`, as a lane of a 4-channel word: max(0) also takes NaN to 0, so the value is
         // in [0, 127.5) and the unchecked conversion is defined; the loop vectorizes.
         #[allow(clippy::manual_clamp)]
         // clamp keeps NaN, which the unchecked conversion must not see
@@ -300,7 +298,7 @@ impl QLayer {
                 let base = ((iy + top) * wp + left) * cp + c0 + ci;
                 let dst = &mut self.xq[base..];
                 for (ix, &v) in row.iter().enumerate() {
-                    dst[ix * cp] = q(v);
+                    dst[ix * cp] = quantize(v, inv_scale);
                 }
             }
         }
@@ -327,7 +325,7 @@ impl QLayer {
             let (iy, ix) = (k / self.wi, k % self.wi);
             let base = ((iy + self.top) * self.wp + ix + self.left) * self.cp + c0;
             for (ci, d) in self.xq[base..base + c].iter_mut().enumerate() {
-                *d = (x[ci * plane + k] * inv_scale + 0.5).clamp(0.0, 127.0) as u8;
+                *d = quantize(x[ci * plane + k], inv_scale);
             }
         }
     }

@@ -24,30 +24,28 @@ fn box_head_layer(id: LayerId) -> bool {
     matches!(id, LayerId::Deconv5b | LayerId::Deconv6b)
 }
 
-/// The input channels' scales of layer `id`: each source's maximum / 127 over its channels.
-fn input_scales(id: LayerId, shapes: &[LayerShape; 8], cal: &Int8Calibration) -> Vec<f32> {
-    let srcs = INT8_LAYERS
+/// The sources of int8 layer `id` (none for another layer).
+fn sources(id: LayerId) -> &'static [LayerId] {
+    INT8_LAYERS
         .iter()
         .find(|l| l.0 == id)
-        .map_or(&[][..], |l| l.1);
-    let mut in_scale = Vec::with_capacity(shapes[id.index()].cin);
-    for &src in srcs {
-        let m = cal.act_max[calibration_index(src).unwrap_or(0)];
-        in_scale.extend(std::iter::repeat_n(m / 127.0, shapes[src.index()].cout()));
-    }
-    in_scale
+        .map_or(&[][..], |l| l.1)
 }
 
-/// Index in [`Int8Calibration::act_max`] of a source layer.
-fn calibration_index(id: LayerId) -> Option<usize> {
-    match id {
-        LayerId::Conv1 => Some(0),
-        LayerId::Conv2 => Some(1),
-        LayerId::Conv3 => Some(2),
-        LayerId::Deconv4 => Some(3),
-        LayerId::Deconv5b => Some(4),
-        _ => None,
+/// The calibrated maximum of source `src`, one of [`CALIBRATED`] (every source in [`INT8_LAYERS`] is).
+fn act_max(cal: &Int8Calibration, src: LayerId) -> f32 {
+    let i = CALIBRATED.iter().position(|&c| c == src);
+    cal.act_max[i.unwrap_or(0)]
+}
+
+/// The input channels' scales of layer `id`: each source's maximum / 127 over its channels.
+fn input_scales(id: LayerId, shapes: &[LayerShape; 8], cal: &Int8Calibration) -> Vec<f32> {
+    let mut in_scale = Vec::with_capacity(shapes[id.index()].cin);
+    for &src in sources(id) {
+        let m = act_max(cal, src) / 127.0;
+        in_scale.extend(std::iter::repeat_n(m, shapes[src.index()].cout()));
     }
+    in_scale
 }
 
 /// The layers whose output maxima an [`Int8Calibration`] holds, in its order.
@@ -159,13 +157,9 @@ impl Int8Trunk {
             let p = fcn.layer(id);
             q.pack(&p.weight, &p.bias, in_scale);
         }
-        let srcs = INT8_LAYERS
-            .iter()
-            .find(|l| l.0 == id)
-            .map_or(&[][..], |l| l.1);
         let mut c0 = 0;
-        for &src in srcs {
-            let m = self.cal.act_max[calibration_index(src).unwrap_or(0)];
+        for &src in sources(id) {
+            let m = act_max(&self.cal, src);
             let x = &acts[src.index()];
             q.quantize_source(x, c0, 127.0 / m);
             c0 += x.len() / (q.plane_in());
@@ -197,7 +191,10 @@ impl Int8Trunk {
             q.pack(&p.weight, &p.bias, in_scale);
             self.packed_6b = fcn.stamp();
         }
-        let (m1, m5b) = (self.cal.act_max[0], self.cal.act_max[4]);
+        let (m1, m5b) = (
+            act_max(&self.cal, LayerId::Conv1),
+            act_max(&self.cal, LayerId::Deconv5b),
+        );
         q.quantize_source(conv1, 0, 127.0 / m1);
         let c0 = conv1.len() / q.plane_in();
         q.quantize_cells(

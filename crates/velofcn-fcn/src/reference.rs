@@ -72,6 +72,40 @@ pub(crate) fn each_tap(s: &LayerShape, deconv: bool, mut f: impl FnMut(usize, us
     }
 }
 
+/// The layer `[cin, hi, wi] -> [cout, ho, wo]` with this kernel, stride and padding (rows, cols), a transposed
+/// conv when `deconv`, its output size as [`crate::FcnConfig::shapes`] computes it; `None` when the kernel does not
+/// fit.
+pub(crate) fn layer_shape(
+    deconv: bool,
+    [cin, cout]: [usize; 2],
+    kernel: [usize; 2],
+    stride: [usize; 2],
+    padding: [usize; 2],
+    [hi, wi]: [usize; 2],
+) -> Option<LayerShape> {
+    let out = if deconv {
+        crate::config::deconv_out
+    } else {
+        crate::config::conv_out
+    };
+    let spec = ConvSpec {
+        out_channels: cout,
+        kernel,
+        stride,
+        padding,
+    };
+    let ho = out(hi, kernel[0], stride[0], padding[0])?;
+    let wo = out(wi, kernel[1], stride[1], padding[1])?;
+    Some(LayerShape {
+        spec,
+        cin,
+        hi,
+        wi,
+        ho,
+        wo,
+    })
+}
+
 /// Conv shapes `[cin, hi, wi] -> [cout, ho, wo]` with each size and the kernel, stride and padding (rows,
 /// cols) drawn from the given ranges, keeping those whose kernel fits the padded input.
 pub(crate) fn conv_shapes(
@@ -83,22 +117,7 @@ pub(crate) fn conv_shapes(
     ((cin, cout, hi, wi), (kh, kw, sh, sw, ph, pw)).prop_filter_map(
         "kernel larger than padded input",
         |((cin, cout, hi, wi), (kh, kw, sh, sw, ph, pw))| {
-            let ho = (hi + 2 * ph).checked_sub(kh)? / sh + 1;
-            let wo = (wi + 2 * pw).checked_sub(kw)? / sw + 1;
-            let spec = ConvSpec {
-                out_channels: cout,
-                kernel: [kh, kw],
-                stride: [sh, sw],
-                padding: [ph, pw],
-            };
-            Some(LayerShape {
-                spec,
-                cin,
-                hi,
-                wi,
-                ho,
-                wo,
-            })
+            layer_shape(false, [cin, cout], [kh, kw], [sh, sw], [ph, pw], [hi, wi])
         },
     )
 }

@@ -42,7 +42,7 @@ struct Phase {
 const UNSET: u32 = u32::MAX;
 
 /// Taps of one output phase along one dimension: `(k, d)` with input index `q + d`.
-fn taps_1d(r: usize, k: usize, s: usize, p: usize) -> Vec<(usize, isize)> {
+pub(crate) fn taps_1d(r: usize, k: usize, s: usize, p: usize) -> Vec<(usize, isize)> {
     (0..k)
         .filter(|&kk| (r + p + s * k - kk).is_multiple_of(s))
         .map(|kk| (kk, (r as isize + p as isize - kk as isize) / s as isize))
@@ -323,7 +323,6 @@ impl SparseDeconv {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::ConvSpec;
     use crate::reference::deconv;
 
     fn shape(cin: usize, cout: usize, k: [usize; 2], s: [usize; 2], p: [usize; 2]) -> LayerShape {
@@ -339,19 +338,8 @@ mod tests {
         s: [usize; 2],
         p: [usize; 2],
     ) -> LayerShape {
-        LayerShape {
-            spec: ConvSpec {
-                out_channels: cout,
-                kernel: k,
-                stride: s,
-                padding: p,
-            },
-            cin,
-            hi,
-            wi,
-            ho: (hi - 1) * s[0] + k[0] - 2 * p[0],
-            wo: (wi - 1) * s[1] + k[1] - 2 * p[1],
-        }
+        crate::reference::layer_shape(true, [cin, cout], k, s, p, [hi, wi])
+            .expect("a valid geometry")
     }
 
     fn values(n: usize, seed: u32) -> Vec<f32> {

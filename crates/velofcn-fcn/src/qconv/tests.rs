@@ -1,5 +1,4 @@
 use super::*;
-use crate::config::ConvSpec;
 use crate::reference::{self, each_tap, noise};
 use proptest::prelude::*;
 
@@ -13,32 +12,7 @@ fn shape(
     p: [usize; 2],
     hw: [usize; 2],
 ) -> LayerShape {
-    let spec = ConvSpec {
-        out_channels: cout,
-        kernel: k,
-        stride: s,
-        padding: p,
-    };
-    let [hi, wi] = hw;
-    let (ho, wo) = if deconv {
-        (
-            (hi - 1) * s[0] + k[0] - 2 * p[0],
-            (wi - 1) * s[1] + k[1] - 2 * p[1],
-        )
-    } else {
-        (
-            (hi + 2 * p[0] - k[0]) / s[0] + 1,
-            (wi + 2 * p[1] - k[1]) / s[1] + 1,
-        )
-    };
-    LayerShape {
-        spec,
-        cin,
-        hi,
-        wi,
-        ho,
-        wo,
-    }
+    reference::layer_shape(deconv, [cin, cout], k, s, p, hw).expect("a valid geometry")
 }
 
 /// The layer run on `x` against the exact integer definition: each output element is `act(bias + scale *

@@ -295,8 +295,8 @@ impl Runner {
             if refs.is_empty() {
                 refs.push(input);
             }
-            // The trunk's f32 outputs do not depend on the box head: the sparse context calibrates both.
-            let mut cal_ctx = velofcn_fcn::SparseInferenceContext::new(fcn.config(), H, W)?;
+            // The calibration does not depend on the box head: a dense context calibrates both.
+            let mut cal_ctx = velofcn_fcn::InferenceContext::new(fcn.config(), 1, H, W)?;
             let cal = cal_ctx.calibrate_int8(fcn, &refs, Par::Seq)?;
             head.set_int8(Some(cal))?;
             println!(
