@@ -3,6 +3,7 @@
 use crate::confidence::ConfidenceConfig;
 use crate::error::{Result, invalid};
 use crate::fit::PointFitConfig;
+use crate::heading::ProfileConfig;
 use crate::rank::RankConfig;
 use serde::{Deserialize, Serialize};
 
@@ -65,6 +66,8 @@ pub struct DetectConfig {
     /// Not in the paper; none by default (the confidence is then the pick's vehicle probability). The calibration
     /// of the score into a confidence in [0, 1] (the `[detect.confidence]` table; see [`ConfidenceConfig`]).
     pub confidence: ConfidenceConfig,
+    /// Not in the paper: the profile cue for the front/rear vote (`[detect.profile]`, off by default).
+    pub profile: ProfileConfig,
     /// Not in the paper; 0 (keep all) by default. Detections whose calibrated confidence
     /// ([`crate::Detection::confidence`]) is below this are dropped, and counted in `DetectStats::unconfident`.
     /// In [0, 1]. `velofcn calibrate` prints the value that maximises F1 on its simulated tuning frames.
@@ -141,6 +144,7 @@ impl Default for DetectConfig {
             size_gate: SizeGate::default(),
             rank: RankConfig::default(),
             confidence: ConfidenceConfig::default(),
+            profile: ProfileConfig::default(),
             min_confidence: 0.0,
         }
     }
@@ -150,7 +154,7 @@ impl DetectConfig {
     /// The pipeline's detection stage, as `config/pipeline.toml`'s `[detect]` sets it (a test checks the two
     /// agree): the paper's NMS plus the centre suppression (3 m), the point fit with `min_span` 0.6, the size
     /// gate and the purity ranking without overlaps, the shipped confidence table ([`ConfidenceConfig::pipeline`])
-    /// and its F1-best gate (`min_confidence`). Not in the paper; training's validation runs it.
+    /// and its F1-best gate (`min_confidence`), and the profile cue at weight 2 ([`ProfileConfig`]). Not in the paper; training's validation runs it.
     pub fn pipeline() -> Self {
         Self {
             centre_reach: 3.0,
@@ -170,6 +174,10 @@ impl DetectConfig {
                 max_bev_iou: 0.0,
             },
             confidence: ConfidenceConfig::pipeline(),
+            profile: ProfileConfig {
+                weight: 2.0,
+                ..ProfileConfig::default()
+            },
             min_confidence: 0.1810,
             ..Self::default()
         }
@@ -177,7 +185,7 @@ impl DetectConfig {
 
     /// Whether the stage needs the scan's points after the NMS: for the point fit or the purity ranking.
     pub(crate) fn gathers_points(&self) -> bool {
-        self.fit.enabled || self.rank.needs_purity()
+        self.fit.enabled || self.rank.needs_purity() || self.profile.enabled()
     }
 
     /// Checks every field's range.
@@ -227,6 +235,7 @@ impl DetectConfig {
         self.size_gate.validate()?;
         self.confidence.validate()?;
         self.rank.validate()?;
+        self.profile.validate()?;
         self.fit.validate()
     }
 }

@@ -161,7 +161,23 @@ impl Detector {
             );
         }
         if heading {
-            self.detections.iter_mut().for_each(resolve_heading);
+            let (fitter, fit, profile) = (&self.fitter, &self.config.fit, &self.config.profile);
+            for d in &mut self.detections {
+                let front_near = if profile.enabled() {
+                    fitter
+                        .end_step(
+                            fit,
+                            &d.bbox,
+                            profile.margin,
+                            profile.high,
+                            profile.min_high_points,
+                        )
+                        .map_or(0.0, |step| profile.evidence(step))
+                } else {
+                    0.0
+                };
+                resolve_heading(d, front_near);
+            }
         } else {
             self.detections
                 .iter_mut()

@@ -204,6 +204,43 @@ impl PointFitter {
         (n > 0).then(|| sum / n as f64)
     }
 
+    /// The near-end step of box `b` (see [`crate::ProfileConfig`]): over the indexed points inside `b` grown by
+    /// `margin` in length and width and above its bottom plus the fit's `clearance`, the distance along the box's
+    /// axis, towards the sensor, from the nearest point to the nearest point higher than `high` times the box
+    /// height above its bottom. `None` with fewer than `min_high` such high points, or fewer than the fit's
+    /// `min_points` points.
+    pub(crate) fn end_step(
+        &self,
+        cfg: &PointFitConfig,
+        b: &Box3,
+        margin: f64,
+        high: f64,
+        min_high: usize,
+    ) -> Option<f64> {
+        let gather = PointFitConfig { margin, ..*cfg };
+        let (s, c) = b.yaw.sin_cos();
+        // The sensor (origin) lies on this side of the box along its axis.
+        let toward = if c * b.center.x + s * b.center.y > 0.0 {
+            -1.0
+        } else {
+            1.0
+        };
+        let z_high = b.center.z - b.height / 2.0 + high * b.height;
+        let (mut near, mut near_high) = (f64::NEG_INFINITY, f64::NEG_INFINITY);
+        let (mut n, mut n_high) = (0usize, 0usize);
+        for_each_gathered(&self.points, &self.grid, &gather, b, |i| {
+            let p = &self.points[i];
+            let a = toward * (c * (p.x - b.center.x) + s * (p.y - b.center.y));
+            near = near.max(a);
+            n += 1;
+            if p.z > z_high {
+                near_high = near_high.max(a);
+                n_high += 1;
+            }
+        });
+        (n >= cfg.min_points && n_high >= min_high).then_some(near - near_high)
+    }
+
     /// One pass: gather, heading search, size and faces.
     fn fit_once(&mut self, cfg: &PointFitConfig, b: &Box3) -> Option<Box3> {
         let Self {

@@ -54,6 +54,7 @@ pub use config::{DetectConfig, Refine, SizeGate};
 pub use detector::Detector;
 pub use error::{DetectError, Result};
 pub use fit::PointFitConfig;
+pub use heading::ProfileConfig;
 pub use rank::RankConfig;
 pub use tracker::{Association, Track, Tracker, TrackerConfig, TrackerStats};
 pub use types::{Candidate, DetectStats, Detection, DetectionClass};

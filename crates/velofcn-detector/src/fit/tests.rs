@@ -275,3 +275,49 @@ proptest! {
         prop_assert!((cost(yaw + 0.3 + std::f64::consts::FRAC_PI_2) - q).abs() < 1e-9 * (1.0 + q));
     }
 }
+
+/// The near faces of a car along x centred at (`x`, 0), its lower body's end at `x - 2` (towards the sensor at the
+/// origin), its cabin's end `step` further away: a grid of points 5 cm apart on each face.
+fn profile_scan(x: f64, step: f64) -> Vec<Vector3<f64>> {
+    let bottom = -1.73;
+    let mut pts = Vec::new();
+    for i in 0..32 {
+        let y = -0.8 + i as f64 * 0.05;
+        for k in 0..8 {
+            // lower body: 0.35-0.85 m; cabin: 0.95-1.45 m above the bottom
+            pts.push(Vector3::new(x - 2.0, y, bottom + 0.35 + k as f64 * 0.07));
+            pts.push(Vector3::new(
+                x - 2.0 + step,
+                y,
+                bottom + 0.95 + k as f64 * 0.07,
+            ));
+        }
+    }
+    pts
+}
+
+#[test]
+fn the_end_step_is_the_distance_from_the_near_face_to_the_cabin() {
+    let cfg = PointFitConfig::default();
+    for step in [0.3, 1.2] {
+        let f = fitter_over(&profile_scan(15.0, step));
+        // Either way the box is turned, the axis and the side the sensor lies on are the same.
+        for yaw in [0.0, std::f64::consts::PI, 0.05] {
+            let b = Box3::new(Vector3::new(15.0, 0.0, -1.73 + 0.75), 4.0, 1.7, 1.5, yaw);
+            let got = f.end_step(&cfg, &b, 0.25, 0.72, 3).unwrap();
+            assert!((got - step).abs() < 0.12, "step {step} yaw {yaw}: {got}");
+        }
+    }
+    // A box where there are no points: no step.
+    let f = fitter_over(&profile_scan(15.0, 0.3));
+    let b = Box3::new(Vector3::new(-15.0, 0.0, -0.98), 4.0, 1.7, 1.5, 0.0);
+    assert_eq!(f.end_step(&cfg, &b, 0.25, 0.72, 3), None, "no points there");
+    // Too few high points (or points): no step.
+    let low: Vec<_> = profile_scan(15.0, 0.3)
+        .into_iter()
+        .filter(|p| p.z < -1.73 + 1.0)
+        .collect();
+    let f = fitter_over(&low);
+    let b = Box3::new(Vector3::new(15.0, 0.0, -0.98), 4.0, 1.7, 1.5, 0.0);
+    assert_eq!(f.end_step(&cfg, &b, 0.25, 0.72, 3), None);
+}
