@@ -8,8 +8,8 @@ use indicatif::{ProgressBar, ProgressStyle};
 use velofcn_config::PipelineConfig;
 use velofcn_detector::{ConfidenceConfig, Detector, MAX_KNOTS, f1_gate};
 use velofcn_eval::plot::{Canvas, Rgb};
-use velofcn_fcn::{Fcn, InferenceContext};
-use velofcn_geom::{Box3, PointMapRef, Projector, bev_iou};
+use velofcn_fcn::{BoxHeadContext, Fcn, Int8Calibration};
+use velofcn_geom::{Box3, Plane, PointMapRef, Projector, bev_iou};
 use velofcn_kitti::ObjectType;
 use velofcn_sim::{SimConfig, Simulator};
 
@@ -79,9 +79,11 @@ pub struct Args {
 struct Runner {
     fcn: Fcn,
     projector: Projector,
-    ctx: InferenceContext,
+    ctx: BoxHeadContext,
     detector: Detector,
     map: Vec<f32>,
+    obj: Vec<f32>,
+    boxes: Vec<f32>,
     par: velofcn_fcn::Par,
 }
 
@@ -100,9 +102,22 @@ impl Runner {
     fn new(cfg: &PipelineConfig, model: &PathBuf, threads: usize) -> anyhow::Result<Self> {
         let fcn = Fcn::load(model).with_context(|| format!("loading model {}", model.display()))?;
         let projector = Projector::new(cfg.projection)?;
-        let ctx = InferenceContext::new(fcn.config(), 1, projector.rows(), projector.cols())?;
+        // The pipeline's network as infer runs it: its box head and precision.
+        let mut ctx = BoxHeadContext::new(
+            fcn.config(),
+            projector.rows(),
+            projector.cols(),
+            cfg.sparse_box_head(),
+        )?;
+        ctx.set_int8(
+            cfg.int8_act_max()
+                .map(|act_max| Int8Calibration { act_max }),
+        )?;
+        let (n_obj, n_box) = ctx.output_lens();
         Ok(Self {
             map: vec![0.0; projector.map_len()],
+            obj: vec![0.0; n_obj],
+            boxes: vec![0.0; n_box],
             // Every detection, also those the config's gate would drop: the fit and the gate need them all.
             detector: Detector::new(velofcn_detector::DetectConfig {
                 min_confidence: 0.0,
@@ -127,15 +142,21 @@ impl Runner {
         );
         bar.set_message(format!("seed {seed}"));
         let (rows, cols) = (self.projector.rows(), self.projector.cols());
-        let n = rows * cols;
         let mut out = Outcomes::default();
         let mut frame = velofcn_sim::SimFrame::default();
         for i in 0..frames {
             sim.frame_into(i, &mut frame);
             self.projector.project_into(&frame.points, &mut self.map)?;
-            let maps = self.ctx.forward(&self.fcn, &self.map[..2 * n], self.par)?;
             let pm = PointMapRef::new(rows, cols, &self.map)?;
-            let dets = self.detector.detect(pm, maps.objectness, maps.boxes)?;
+            self.ctx.forward_into(
+                &self.fcn,
+                pm.fcn_input(),
+                pm.plane(Plane::Mask),
+                &mut self.obj,
+                &mut self.boxes,
+                self.par,
+            )?;
+            let dets = self.detector.detect(pm, &self.obj, &self.boxes)?;
             let cars: Vec<&Box3> = frame
                 .objects
                 .iter()

@@ -113,21 +113,21 @@ pub enum TableError {
 }
 
 /// The shipped table (`config/pipeline.toml`'s `[detect.confidence]`, for [`crate::DetectConfig::pipeline`]): fitted
-/// by `velofcn calibrate --seed 11 --frames 300` (the tuning frames; 2392 detections of the shipped model, 47% of
-/// them true cars at BEV IoU 0.7), for that `[detect]` and `models/velofcn-sim.safetensors`.
+/// by `velofcn calibrate --seed 11 --frames 300` (the tuning frames; 2239 detections of the shipped model with its
+/// int8 layers, 50% of them true cars at BEV IoU 0.7), for that `[detect]` and `models/velofcn-sim.safetensors`.
 const PIPELINE_KNOTS: [(f64, f64); 12] = [
-    (0.1173, 0.0124),
-    (1.5552, 0.1119),
-    (3.2641, 0.1816),
-    (4.9429, 0.2711),
-    (6.6773, 0.3308),
-    (8.9029, 0.5149),
-    (12.0211, 0.5199),
-    (16.5968, 0.5498),
-    (24.0285, 0.6343),
-    (35.7162, 0.7388),
-    (53.4407, 0.8433),
-    (94.8558, 0.9508),
+    (0.1666, 0.0133),
+    (1.9613, 0.0984),
+    (3.9552, 0.1888),
+    (5.9222, 0.2952),
+    (8.2777, 0.4548),
+    (11.2649, 0.5293),
+    (15.4313, 0.5505),
+    (21.7628, 0.6463),
+    (30.2916, 0.6622),
+    (42.4863, 0.7686),
+    (62.7112, 0.8697),
+    (103.1369, 0.9372),
 ];
 
 impl ConfidenceConfig {

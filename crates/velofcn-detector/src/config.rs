@@ -161,6 +161,7 @@ impl DetectConfig {
             fit: PointFitConfig {
                 enabled: true,
                 min_span: 0.6,
+                before_removal: true,
                 ..PointFitConfig::default()
             },
             size_gate: SizeGate {
@@ -178,7 +179,7 @@ impl DetectConfig {
                 weight: 2.0,
                 ..ProfileConfig::default()
             },
-            min_confidence: 0.1810,
+            min_confidence: 0.1745,
             ..Self::default()
         }
     }

@@ -129,11 +129,11 @@ impl Detector {
             ..Default::default()
         };
         self.collect_candidates(points, n, cols, objectness, boxes);
-        self.nms();
-        let before = self.detections.len();
         if self.config.gathers_points() {
             self.fitter.index();
         }
+        self.nms(self.config.fit.enabled && self.config.fit.before_removal);
+        let before = self.detections.len();
         if self.config.fit.enabled {
             let (fitter, cfg, stats) = (&mut self.fitter, &self.config.fit, &mut self.stats);
             self.detections
@@ -209,7 +209,7 @@ impl Detector {
             }
         }
         self.stats.candidates = self.candidates.len();
-        self.nms();
+        self.nms(false);
         // The heading stays the corners' (the candidates' flip votes are the caller's to use).
         self.detections
             .iter_mut()
@@ -323,7 +323,9 @@ impl Detector {
         self.candidates.push(*c);
     }
 
-    fn nms(&mut self) {
+    /// The paper's NMS over the admitted candidates; with `fit_picks` each pick is first fitted to the indexed
+    /// points (`PointFitConfig::before_removal`).
+    fn nms(&mut self, fit_picks: bool) {
         let Self {
             config,
             candidates,
@@ -336,6 +338,7 @@ impl Detector {
             grid,
             detections,
             stats,
+            fitter,
             ..
         } = self;
         detections.clear();
@@ -370,6 +373,9 @@ impl Detector {
                 }
             };
             bbox.yaw = wrap_angle(bbox.yaw);
+            if fit_picks && let Some(b) = fitter.fit(&config.fit, &bbox) {
+                bbox = b;
+            }
             removed[i] = true;
             let mut support = 1u32;
             let mut flips = f64::from(candidates[i].flip);

@@ -73,6 +73,10 @@ pub struct PointFitConfig {
     /// Points in the margin beyond a face count for the extents only when linked to the face by steps of at
     /// most this many metres along that axis (0: all count).
     pub gap: f64,
+    /// Whether each NMS pick is fitted before it removes the candidates inside it (its fitted box removes them):
+    /// a pick whose network box reaches over a neighbour parked close then no longer takes that neighbour's
+    /// candidates. The fit stage then refits the detections from those boxes.
+    pub before_removal: bool,
 }
 
 impl Default for PointFitConfig {
@@ -92,6 +96,7 @@ impl Default for PointFitConfig {
             search_points: 256,
             face_band: 0.3,
             gap: 0.3,
+            before_removal: false,
         }
     }
 }

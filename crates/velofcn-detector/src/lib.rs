@@ -11,11 +11,13 @@
 //!    to its corners by [`velofcn_geom::Box3::from_corners`] (mean centre, heading voted by the 8 edges, mean edge
 //!    lengths).
 //! 3. **Point fit** (not in the paper; `[detect.fit]`, off by default). Each detection's heading, size and
-//!    sensor-facing faces are refitted to the scan's points inside it ([`PointFitConfig`]).
+//!    sensor-facing faces are refitted to the scan's points inside it ([`PointFitConfig`]); with
+//!    `before_removal` each NMS pick is fitted before it removes the candidates inside it.
 //!    Then, optionally (`[detect.size_gate]`), boxes without a car's length and width are dropped ([`SizeGate`]).
 //!    Then, optionally (`[detect.rank]`), detections are rescored by the purity of their box and overlapping
 //!    ones dropped ([`RankConfig`]). Last, each score is mapped to a calibrated confidence in [0, 1]
-//!    (`[detect.confidence]`, [`ConfidenceConfig`]).
+//!    (`[detect.confidence]`, [`ConfidenceConfig`]). The front/rear head's vote picks each heading, helped by the
+//!    shape of the car's near end (`[detect.profile]`, [`ProfileConfig`]).
 //! 4. **Tracking.** [`Tracker`] follows AB3DMOT: a constant-velocity Kalman filter on
 //!    `(x, y, z, yaw, l, w, h)` with velocities, Hungarian assignment (pathfinding's `kuhn_munkres`) on BEV IoU
 //!    or centre distance with a gate, birth after `min_hits`, death after `max_age`, stable ids.

@@ -1,4 +1,5 @@
 use super::*;
+use crate::PointFitConfig;
 
 /// Ten candidates on a car's surface, every one predicting the same too-small box (centre 10 m ahead, 2 x 1 m)
 /// that contains none of their points: the paper's removal keeps one box per candidate; `centre_reach`
@@ -31,4 +32,57 @@ fn centre_reach_removes_candidates_whose_box_centre_is_inside_the_pick() {
     };
     assert_eq!(run(0.0), 10);
     assert_eq!(run(3.0), 1);
+}
+
+/// A car on x in [8, 12] whose candidates (on its near face at x = 8 and its side at y = -0.9) all predict the box
+/// 0.7 m too far away. The paper's removal with that box leaves the candidates within 0.6 m of the near face,
+/// each of which then picks the same box for itself (25 detections); fitted first (`before_removal`), the pick's
+/// face moves onto the points and takes them all.
+#[test]
+fn a_pick_fitted_before_removal_takes_its_whole_car() {
+    let b = velofcn_geom::Box3::new(Vector3::new(10.7, 0.0, -1.0), 4.0, 1.8, 1.5, 0.0);
+    let mut flat = [0.0; CODE];
+    for (k, c) in b.corners().iter().enumerate() {
+        flat[3 * k..3 * k + 3].copy_from_slice(c.as_slice());
+    }
+    let mut surface = Vec::new();
+    for i in 0..19 {
+        surface.push(Vector3::new(8.0, -0.9 + 0.1 * i as f64, -1.0));
+    }
+    for i in 1..41 {
+        surface.push(Vector3::new(8.0 + 0.1 * i as f64, -0.9, -1.0));
+    }
+    let run = |before_removal| {
+        let mut d = Detector::new(DetectConfig {
+            fit: PointFitConfig {
+                enabled: true,
+                before_removal,
+                ..PointFitConfig::default()
+            },
+            ..DetectConfig::default()
+        })
+        .unwrap();
+        for (i, p) in surface.iter().enumerate() {
+            d.fitter.push(*p, false, 0.9);
+            d.admit(&Candidate {
+                cell: i as u32,
+                point: *p,
+                objectness: 0.9,
+                flip: 0.5,
+                corners: flat,
+                score: 0,
+            });
+        }
+        d.fitter.index();
+        d.nms(before_removal);
+        d.detections
+            .iter()
+            .map(|x| x.bbox.center.x)
+            .collect::<Vec<_>>()
+    };
+    let paper = run(false);
+    assert_eq!(paper.len(), 25, "{paper:?}");
+    let fitted = run(true);
+    assert_eq!(fitted.len(), 1, "{fitted:?}");
+    assert!((fitted[0] - 10.0).abs() < 0.05, "{fitted:?}");
 }
