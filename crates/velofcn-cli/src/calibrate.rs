@@ -8,7 +8,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use velofcn_config::PipelineConfig;
 use velofcn_detector::{ConfidenceConfig, Detector, MAX_KNOTS, f1_gate};
 use velofcn_eval::plot::{Canvas, Rgb};
-use velofcn_fcn::{BoxHeadContext, Fcn, Int8Calibration};
+use velofcn_fcn::{BoxHeadContext, Fcn};
 use velofcn_geom::{Box3, Plane, PointMapRef, Projector, bev_iou};
 use velofcn_kitti::ObjectType;
 use velofcn_sim::{SimConfig, Simulator};
@@ -103,16 +103,8 @@ impl Runner {
         let fcn = Fcn::load(model).with_context(|| format!("loading model {}", model.display()))?;
         let projector = Projector::new(cfg.projection)?;
         // The pipeline's network as infer runs it: its box head and precision.
-        let mut ctx = BoxHeadContext::new(
-            fcn.config(),
-            projector.rows(),
-            projector.cols(),
-            cfg.sparse_box_head(),
-        )?;
-        ctx.set_int8(
-            cfg.int8_act_max()
-                .map(|act_max| Int8Calibration { act_max }),
-        )?;
+        let ctx =
+            crate::detect::pipeline_network(fcn.config(), cfg, projector.rows(), projector.cols())?;
         let (n_obj, n_box) = ctx.output_lens();
         Ok(Self {
             map: vec![0.0; projector.map_len()],

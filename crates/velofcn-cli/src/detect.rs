@@ -10,7 +10,7 @@ use velofcn_config::PipelineConfig;
 use velofcn_detector::Detector;
 use velofcn_eval::plot::{BevView, BoxLayer, DETECTION, bev_png};
 use velofcn_eval::result_label;
-use velofcn_fcn::{Fcn, InferenceContext};
+use velofcn_fcn::{BoxHeadContext, Fcn, FcnConfig, Int8Calibration};
 use velofcn_geom::{Box3, Plane, PointMapRef, Projector};
 use velofcn_kitti::{Calib, KITTI_IMAGE_SIZE, Label, ObjectType, read_velodyne, velodyne_scans};
 
@@ -134,6 +134,22 @@ fn lidar_label(b: &Box3, score: f64) -> Label {
 }
 
 /// The result line of a lidar-frame box in the camera frame of `calib`, also when it does not reach the image.
+/// The network as the pipeline config runs it in infer: its `[infer]` box head (dense or sparse) and precision
+/// (f32, or the int8 trunk with the config's calibration).
+pub(crate) fn pipeline_network(
+    model: &FcnConfig,
+    cfg: &PipelineConfig,
+    rows: usize,
+    cols: usize,
+) -> anyhow::Result<BoxHeadContext> {
+    let mut ctx = BoxHeadContext::new(model, rows, cols, cfg.sparse_box_head())?;
+    ctx.set_int8(
+        cfg.int8_act_max()
+            .map(|act_max| Int8Calibration { act_max }),
+    )?;
+    Ok(ctx)
+}
+
 pub(crate) fn camera_label(calib: &Calib, b: &Box3, score: f64) -> Label {
     result_label(calib, b, score, KITTI_IMAGE_SIZE).unwrap_or_else(|| {
         let (location, dimensions, rotation_y, alpha) = calib.box_to_label_fields(b);
@@ -186,8 +202,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let projector = Projector::new(cfg.projection)?;
     let (rows, cols) = (projector.rows(), projector.cols());
     let n = rows * cols;
-    let mut ctx = InferenceContext::new(fcn.config(), 1, rows, cols)
+    let mut ctx = pipeline_network(fcn.config(), &cfg, rows, cols)
         .with_context(|| format!("the model {} at {rows} x {cols}", model.display()))?;
+    let (n_obj, n_box) = ctx.output_lens();
+    let (mut obj, mut boxes) = (vec![0.0f32; n_obj], vec![0.0f32; n_box]);
     let mut detector = Detector::new(cfg.detect)?;
     let par = velofcn_fcn::par_for(args.threads);
     let (data_dir, bev_dir) = (args.out.join("data"), args.out.join("bev"));
@@ -241,14 +259,20 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             );
         }
         let t = Instant::now();
-        let out = ctx
-            .forward(&fcn, &map[..2 * n], par)
-            .with_context(|| format!("the network on {}", scan.display()))?;
+        let pm = PointMapRef::new(rows, cols, &map)?;
+        ctx.forward_into(
+            &fcn,
+            pm.fcn_input(),
+            pm.plane(Plane::Mask),
+            &mut obj,
+            &mut boxes,
+            par,
+        )
+        .with_context(|| format!("the network on {}", scan.display()))?;
         let network_ms = ms(t);
         let t = Instant::now();
-        let pm = PointMapRef::new(rows, cols, &map)?;
         let dets = detector
-            .detect(pm, out.objectness, out.boxes)
+            .detect(pm, &obj, &boxes)
             .with_context(|| format!("detecting in {}", scan.display()))?;
         let detect_ms = ms(t);
         let total_ms = ms(t0);
