@@ -1,16 +1,27 @@
 use super::*;
 use crate::PointFitConfig;
 
+/// The 24-d corner vector of `b` (x, y, z per corner).
+fn flat_corners(b: &Box3) -> [f64; CODE] {
+    let mut flat = [0.0; CODE];
+    for (k, c) in b.corners().iter().enumerate() {
+        flat[3 * k..3 * k + 3].copy_from_slice(c.as_slice());
+    }
+    flat
+}
+
 /// Ten candidates on a car's surface, every one predicting the same too-small box (centre 10 m ahead, 2 x 1 m)
 /// that contains none of their points: the paper's removal keeps one box per candidate; `centre_reach`
 /// removes them all with the first pick.
 #[test]
 fn centre_reach_removes_candidates_whose_box_centre_is_inside_the_pick() {
-    let b = velofcn_geom::Box3::new(Vector3::new(10.0, 0.0, -1.0), 2.0, 1.0, 1.5, 0.0);
-    let mut flat = [0.0; CODE];
-    for (k, c) in b.corners().iter().enumerate() {
-        flat[3 * k..3 * k + 3].copy_from_slice(c.as_slice());
-    }
+    let flat = flat_corners(&Box3::new(
+        Vector3::new(10.0, 0.0, -1.0),
+        2.0,
+        1.0,
+        1.5,
+        0.0,
+    ));
     let cands: Vec<Candidate> = (0..10)
         .map(|i| Candidate {
             cell: i,
@@ -40,11 +51,13 @@ fn centre_reach_removes_candidates_whose_box_centre_is_inside_the_pick() {
 /// face moves onto the points and takes them all.
 #[test]
 fn a_pick_fitted_before_removal_takes_its_whole_car() {
-    let b = velofcn_geom::Box3::new(Vector3::new(10.7, 0.0, -1.0), 4.0, 1.8, 1.5, 0.0);
-    let mut flat = [0.0; CODE];
-    for (k, c) in b.corners().iter().enumerate() {
-        flat[3 * k..3 * k + 3].copy_from_slice(c.as_slice());
-    }
+    let flat = flat_corners(&Box3::new(
+        Vector3::new(10.7, 0.0, -1.0),
+        4.0,
+        1.8,
+        1.5,
+        0.0,
+    ));
     let mut surface = Vec::new();
     for i in 0..19 {
         surface.push(Vector3::new(8.0, -0.9 + 0.1 * i as f64, -1.0));
