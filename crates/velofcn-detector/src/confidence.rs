@@ -113,21 +113,21 @@ pub enum TableError {
 }
 
 /// The shipped table (`config/pipeline.toml`'s `[detect.confidence]`, for [`crate::DetectConfig::pipeline`]): fitted
-/// by `velofcn calibrate --seed 11 --frames 300` (the tuning frames; 2239 detections of the shipped model with its
-/// int8 layers, 50% of them true cars at BEV IoU 0.7), for that `[detect]` and `models/velofcn-sim.safetensors`.
+/// by `velofcn calibrate --seed 11 --frames 300` (the tuning frames; 2235 detections of the shipped model with its
+/// int8 layers, 51% of them true cars at BEV IoU 0.7), for that `[detect]` and `models/velofcn-sim.safetensors`.
 const PIPELINE_KNOTS: [(f64, f64); 12] = [
-    (0.1666, 0.0133),
-    (1.9613, 0.0984),
-    (3.9552, 0.1888),
-    (5.9222, 0.2952),
-    (8.2777, 0.4548),
-    (11.2649, 0.5293),
-    (15.4313, 0.5505),
-    (21.7628, 0.6463),
-    (30.2916, 0.6622),
-    (42.4863, 0.7686),
-    (62.7112, 0.8697),
-    (103.1369, 0.9372),
+    (0.1631, 0.008),
+    (2.0155, 0.0931),
+    (3.998, 0.1782),
+    (5.9182, 0.2793),
+    (8.1758, 0.4229),
+    (11.3217, 0.5745),
+    (15.517, 0.5745),
+    (21.9373, 0.6516),
+    (30.7089, 0.7207),
+    (43.3804, 0.7739),
+    (63.4444, 0.8803),
+    (104.9013, 0.9469),
 ];
 
 impl ConfidenceConfig {

@@ -179,7 +179,7 @@ impl DetectConfig {
                 weight: 2.0,
                 ..ProfileConfig::default()
             },
-            min_confidence: 0.1745,
+            min_confidence: 0.1895,
             ..Self::default()
         }
     }
