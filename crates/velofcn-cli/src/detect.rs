@@ -133,7 +133,6 @@ fn lidar_label(b: &Box3, score: f64) -> Label {
     }
 }
 
-/// The result line of a lidar-frame box in the camera frame of `calib`, also when it does not reach the image.
 /// The network as the pipeline config runs it in infer: its `[infer]` box head (dense or sparse) and precision
 /// (f32, or the int8 trunk with the config's calibration).
 pub(crate) fn pipeline_network(
@@ -150,6 +149,7 @@ pub(crate) fn pipeline_network(
     Ok(ctx)
 }
 
+/// The result line of a lidar-frame box in the camera frame of `calib`, also when it does not reach the image.
 pub(crate) fn camera_label(calib: &Calib, b: &Box3, score: f64) -> Label {
     result_label(calib, b, score, KITTI_IMAGE_SIZE).unwrap_or_else(|| {
         let (location, dimensions, rotation_y, alpha) = calib.box_to_label_fields(b);

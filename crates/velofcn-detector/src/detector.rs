@@ -165,13 +165,7 @@ impl Detector {
             for d in &mut self.detections {
                 let front_near = if profile.enabled() {
                     fitter
-                        .end_step(
-                            fit,
-                            &d.bbox,
-                            profile.margin,
-                            profile.high,
-                            profile.min_high_points,
-                        )
+                        .end_step(fit, profile, &d.bbox)
                         .map_or(0.0, |step| profile.evidence(step))
                 } else {
                     0.0

@@ -31,6 +31,7 @@
 
 use crate::error::{Result, invalid};
 use crate::grid::PointGrid;
+use crate::heading::ProfileConfig;
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 use velofcn_geom::{Box3, wrap_angle};
@@ -73,9 +74,10 @@ pub struct PointFitConfig {
     /// Points in the margin beyond a face count for the extents only when linked to the face by steps of at
     /// most this many metres along that axis (0: all count).
     pub gap: f64,
-    /// Whether each NMS pick is fitted before it removes the candidates inside it (its fitted box removes them):
-    /// a pick whose network box reaches over a neighbour parked close then no longer takes that neighbour's
-    /// candidates. The fit stage then refits the detections from those boxes.
+    /// Whether each NMS pick is fitted before it removes the candidates inside it: the removal then uses the box
+    /// moved and turned onto the points, so the candidates on the car's seen faces go with it (instead of
+    /// picking duplicates) and fewer of a close neighbour's do. The fit stage then refits the detections from
+    /// those boxes.
     pub before_removal: bool,
 }
 
@@ -209,20 +211,21 @@ impl PointFitter {
         (n > 0).then(|| sum / n as f64)
     }
 
-    /// The near-end step of box `b` (see [`crate::ProfileConfig`]): over the indexed points inside `b` grown by
-    /// `margin` in length and width and above its bottom plus the fit's `clearance`, the distance along the box's
-    /// axis, towards the sensor, from the nearest point to the nearest point higher than `high` times the box
-    /// height above its bottom. `None` with fewer than `min_high` such high points, or fewer than the fit's
-    /// `min_points` points.
+    /// The near-end step of box `b` ([`ProfileConfig`]): over the indexed points inside `b` grown by the
+    /// profile's `margin` in length and width and above its bottom plus the fit's `clearance`, the distance along
+    /// the box's axis, towards the sensor, from the nearest point to the nearest point higher than `high` times
+    /// the box height above its bottom. `None` with fewer than `min_high_points` such high points, or fewer than
+    /// the fit's `min_points` points.
     pub(crate) fn end_step(
         &self,
         cfg: &PointFitConfig,
+        profile: &ProfileConfig,
         b: &Box3,
-        margin: f64,
-        high: f64,
-        min_high: usize,
     ) -> Option<f64> {
-        let gather = PointFitConfig { margin, ..*cfg };
+        let gather = PointFitConfig {
+            margin: profile.margin,
+            ..*cfg
+        };
         let (s, c) = b.yaw.sin_cos();
         // The sensor (origin) lies on this side of the box along its axis.
         let toward = if c * b.center.x + s * b.center.y > 0.0 {
@@ -230,7 +233,7 @@ impl PointFitter {
         } else {
             1.0
         };
-        let z_high = b.center.z - b.height / 2.0 + high * b.height;
+        let z_high = b.center.z - b.height / 2.0 + profile.high * b.height;
         let (mut near, mut near_high) = (f64::NEG_INFINITY, f64::NEG_INFINITY);
         let (mut n, mut n_high) = (0usize, 0usize);
         for_each_gathered(&self.points, &self.grid, &gather, b, |i| {
@@ -243,7 +246,7 @@ impl PointFitter {
                 n_high += 1;
             }
         });
-        (n >= cfg.min_points && n_high >= min_high).then_some(near - near_high)
+        (n >= cfg.min_points && n_high >= profile.min_high_points).then_some(near - near_high)
     }
 
     /// One pass: gather, heading search, size and faces.

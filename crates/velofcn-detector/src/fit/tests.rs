@@ -299,19 +299,21 @@ fn profile_scan(x: f64, step: f64) -> Vec<Vector3<f64>> {
 #[test]
 fn the_end_step_is_the_distance_from_the_near_face_to_the_cabin() {
     let cfg = PointFitConfig::default();
+    // margin 0.25, high 0.72, 3 high points
+    let profile = crate::ProfileConfig::default();
     for step in [0.3, 1.2] {
         let f = fitter_over(&profile_scan(15.0, step));
         // Either way the box is turned, the axis and the side the sensor lies on are the same.
         for yaw in [0.0, std::f64::consts::PI, 0.05] {
             let b = Box3::new(Vector3::new(15.0, 0.0, -1.73 + 0.75), 4.0, 1.7, 1.5, yaw);
-            let got = f.end_step(&cfg, &b, 0.25, 0.72, 3).unwrap();
+            let got = f.end_step(&cfg, &profile, &b).unwrap();
             assert!((got - step).abs() < 0.12, "step {step} yaw {yaw}: {got}");
         }
     }
     // A box where there are no points: no step.
     let f = fitter_over(&profile_scan(15.0, 0.3));
     let b = Box3::new(Vector3::new(-15.0, 0.0, -0.98), 4.0, 1.7, 1.5, 0.0);
-    assert_eq!(f.end_step(&cfg, &b, 0.25, 0.72, 3), None, "no points there");
+    assert_eq!(f.end_step(&cfg, &profile, &b), None, "no points there");
     // Too few high points (or points): no step.
     let low: Vec<_> = profile_scan(15.0, 0.3)
         .into_iter()
@@ -319,5 +321,5 @@ fn the_end_step_is_the_distance_from_the_near_face_to_the_cabin() {
         .collect();
     let f = fitter_over(&low);
     let b = Box3::new(Vector3::new(15.0, 0.0, -0.98), 4.0, 1.7, 1.5, 0.0);
-    assert_eq!(f.end_step(&cfg, &b, 0.25, 0.72, 3), None);
+    assert_eq!(f.end_step(&cfg, &profile, &b), None);
 }
