@@ -170,6 +170,7 @@ pub(crate) fn validate(c: &PipelineConfig, file: &Path) -> Checked {
     f.within("min_span", fc.min_span, 0.0, 1.0)?;
     f.count("search_points", fc.search_points as u64, 16)?;
     f.within("face_band", fc.face_band, 0.0, 2.0)?;
+    f.within("gap", fc.gap, 0.0, 2.0)?;
 
     let g = t("detect.size_gate");
     let gc = &dc.size_gate;
@@ -182,6 +183,7 @@ pub(crate) fn validate(c: &PipelineConfig, file: &Path) -> Checked {
     r.within("support_exp", rc.support_exp, 0.0, 8.0)?;
     r.within("purity_exp", rc.purity_exp, 0.0, 8.0)?;
     r.within("max_bev_iou", rc.max_bev_iou, 0.0, 1.0)?;
+    r.within("overlap_factor", rc.overlap_factor, 0.0, 1.0)?;
     confidence(&t("detect.confidence"), &dc.confidence)?;
 
     let k = t("tracker");

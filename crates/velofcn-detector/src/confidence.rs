@@ -113,21 +113,21 @@ pub enum TableError {
 }
 
 /// The shipped table (`config/pipeline.toml`'s `[detect.confidence]`, for [`crate::DetectConfig::pipeline`]): fitted
-/// by `velofcn calibrate --seed 11 --frames 300` (the tuning frames; 2235 detections of the shipped model with its
-/// int8 layers, 51% of them true cars at BEV IoU 0.7), for that `[detect]` and `models/velofcn-sim.safetensors`.
+/// by `velofcn calibrate --seed 11 --frames 300` (the tuning frames; 2319 detections of the shipped model with its
+/// int8 layers, 50% of them true cars at BEV IoU 0.7), for that `[detect]` and `models/velofcn-sim.safetensors`.
 const PIPELINE_KNOTS: [(f64, f64); 12] = [
-    (0.1631, 0.008),
-    (2.0155, 0.0931),
-    (3.998, 0.1782),
-    (5.9182, 0.2793),
-    (8.1758, 0.4229),
-    (11.3217, 0.5745),
-    (15.517, 0.5745),
-    (21.9373, 0.6516),
-    (30.7089, 0.7207),
-    (43.3804, 0.7739),
-    (63.4444, 0.8803),
-    (104.9013, 0.9469),
+    (0.0655, 0.0148),
+    (0.6208, 0.036),
+    (1.4027, 0.0826),
+    (2.8711, 0.1377),
+    (4.9346, 0.214),
+    (7.1697, 0.3453),
+    (10.3292, 0.5106),
+    (14.9618, 0.5699),
+    (22.7692, 0.6462),
+    (34.4269, 0.7267),
+    (54.4681, 0.8369),
+    (96.9805, 0.9454),
 ];
 
 impl ConfidenceConfig {

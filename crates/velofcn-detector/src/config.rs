@@ -153,7 +153,7 @@ impl Default for DetectConfig {
 impl DetectConfig {
     /// The pipeline's detection stage, as `config/pipeline.toml`'s `[detect]` sets it (a test checks the two
     /// agree): the paper's NMS plus the centre suppression (3 m), the point fit with `min_span` 0.6 (each pick
-    /// fitted before its removal too), the size gate and the purity ranking without overlaps, the shipped
+    /// fitted before its removal too), the size gate and the purity ranking with overlaps scored down to 0.3, the shipped
     /// confidence table ([`ConfidenceConfig::pipeline`]) and its F1-best gate (`min_confidence`), and the
     /// profile cue at weight 2 ([`ProfileConfig`]). Not in the paper; training's validation runs it.
     pub fn pipeline() -> Self {
@@ -174,13 +174,14 @@ impl DetectConfig {
                 support_exp: 0.5,
                 purity_exp: 3.0,
                 max_bev_iou: 0.0,
+                overlap_factor: 0.3,
             },
             confidence: ConfidenceConfig::pipeline(),
             profile: ProfileConfig {
                 weight: 2.0,
                 ..ProfileConfig::default()
             },
-            min_confidence: 0.1895,
+            min_confidence: 0.2042,
             ..Self::default()
         }
     }

@@ -12,7 +12,11 @@
 //!
 //! where `support` is the number of candidates the pick removed ([`crate::Detection::num_points`]). The paper is
 //! `(1, 0, 0)`. Detections are then ordered by score, and with `max_bev_iou < 1` a detection whose bird's-eye
-//! box overlaps a higher-scored kept one by more than that IoU is dropped: two vehicles never overlap.
+//! box overlaps a higher-scored kept one by more than that IoU is dropped: two vehicles never overlap. With
+//! `overlap_factor > 0` it is kept instead, its score multiplied by that factor, and takes its place among the
+//! others by the lowered score (soft NMS, Bodla et al. 2017, with a constant decay): a fitted box of a car parked
+//! close to a neighbour, or beside a box that spans two cars, then ranks low rather than vanishing, while it no
+//! longer suppresses anything itself.
 
 use crate::Detection;
 use crate::error::{Result, invalid};
@@ -33,6 +37,9 @@ pub struct RankConfig {
     /// A detection whose BEV IoU with a higher-scored kept one exceeds this is dropped (and counted in
     /// `DetectStats::overlapping`), in [0, 1]; 1 keeps all, 0 drops any overlap.
     pub max_bev_iou: f64,
+    /// An overlapping detection (see `max_bev_iou`) is kept with its score multiplied by this, in [0, 1]; 0 drops
+    /// it.
+    pub overlap_factor: f64,
 }
 
 impl Default for RankConfig {
@@ -42,6 +49,7 @@ impl Default for RankConfig {
             support_exp: 0.0,
             purity_exp: 0.0,
             max_bev_iou: 1.0,
+            overlap_factor: 0.0,
         }
     }
 }
@@ -82,13 +90,20 @@ impl RankConfig {
                 format!("must be in [0, 1], got {}", self.max_bev_iou),
             ));
         }
+        if !(self.overlap_factor.is_finite() && (0.0..=1.0).contains(&self.overlap_factor)) {
+            return Err(invalid(
+                "rank.overlap_factor",
+                format!("must be in [0, 1], got {}", self.overlap_factor),
+            ));
+        }
         Ok(())
     }
 }
 
 /// Scores `detections` (see the module docs; a box with no points in it takes its pick's vehicle probability as
 /// its purity), orders them by score from high to low (by their former order among equal scores) and drops the
-/// overlapping ones. `scratch` and `order` are reused buffers. Returns how many were dropped.
+/// overlapping ones, or with `overlap_factor` lowers their scores and reorders. `scratch` and `order` are reused
+/// buffers. Returns how many overlapped (dropped or lowered).
 pub(crate) fn rank(
     cfg: &RankConfig,
     fit: &PointFitConfig,
@@ -116,19 +131,40 @@ pub(crate) fn rank(
     scratch.clear();
     scratch.extend(order.iter().map(|&i| detections[i as usize]));
     detections.clear();
-    let mut dropped = 0;
-    for d in scratch.iter() {
+    let (mut overlapping, mut lowered) = (0, 0);
+    for i in 0..scratch.len() {
+        let d = scratch[i];
         let overlaps = cfg.max_bev_iou < 1.0
             && detections
                 .iter()
                 .any(|k| bev_iou(&k.bbox, &d.bbox) > cfg.max_bev_iou);
-        if overlaps {
-            dropped += 1;
-        } else {
-            detections.push(*d);
+        if !overlaps {
+            detections.push(d);
+            continue;
+        }
+        overlapping += 1;
+        if cfg.overlap_factor > 0.0 {
+            // Set aside at the front of `scratch` (lowered <= i: already read).
+            scratch[lowered] = Detection {
+                score: d.score * cfg.overlap_factor as f32,
+                ..d
+            };
+            lowered += 1;
         }
     }
-    dropped
+    if lowered > 0 {
+        detections.extend_from_slice(&scratch[..lowered]);
+        order.clear();
+        order.extend(0..detections.len() as u32);
+        order.sort_unstable_by(|&a, &b| {
+            let (sa, sb) = (detections[a as usize].score, detections[b as usize].score);
+            sb.total_cmp(&sa).then(a.cmp(&b))
+        });
+        scratch.clear();
+        scratch.extend(order.iter().map(|&i| detections[i as usize]));
+        std::mem::swap(detections, scratch);
+    }
+    overlapping
 }
 
 #[cfg(test)]
@@ -149,6 +185,7 @@ mod tests {
             support_exp: 0.5,
             purity_exp: 3.0,
             max_bev_iou: 0.0,
+            overlap_factor: 0.0,
         };
         let want = (16.0f64 * 4.0).sqrt() * 0.5f64.powi(3);
         assert!((f64::from(r.score(16, 4, 0.5)) - want).abs() < 1e-6);
@@ -190,6 +227,7 @@ mod tests {
             support_exp: 0.5,
             purity_exp: 3.0,
             max_bev_iou: 0.0,
+            overlap_factor: 0.0,
         };
         let fit = PointFitConfig::default();
         let (mut scratch, mut order) = (Vec::new(), Vec::new());
@@ -212,6 +250,64 @@ mod tests {
         );
         let xs: Vec<f64> = dets.iter().map(|d| d.bbox.center.x).collect();
         assert_eq!(xs, [10.0, 11.0, 20.0]);
+    }
+
+    /// Soft suppression: with `overlap_factor` 0.3 the duplicate of the car stays, its score 0.3 of its own, and
+    /// goes below the clutter it outscored; the scores of the others, and the order among equal ones, stay.
+    #[test]
+    fn an_overlap_lowers_the_score_with_a_factor() {
+        let mut fitter = PointFitter::default();
+        for i in 0..100 {
+            let (dx, dy) = ((i % 10) as f64 * 0.35 - 1.6, (i / 10) as f64 * 0.16 - 0.75);
+            fitter.push(nalgebra::Vector3::new(10.0 + dx, dy, -0.6), false, 0.95);
+            fitter.push(nalgebra::Vector3::new(20.0 + dx, dy, -0.6), false, 0.5);
+        }
+        fitter.index();
+        let paper = RankConfig {
+            max_bev_iou: 0.0,
+            ..Default::default()
+        };
+        let soft = RankConfig {
+            overlap_factor: 0.3,
+            ..paper
+        };
+        let fit = PointFitConfig::default();
+        let (mut scratch, mut order) = (Vec::new(), Vec::new());
+        let cars = || {
+            vec![
+                det(10.0, 40, 90),
+                det(11.0, 35, 30),
+                det(20.0, 20, 20),
+                det(30.0, 20, 5),
+            ]
+        };
+        let mut dets = cars();
+        assert_eq!(
+            rank(&paper, &fit, &fitter, &mut dets, &mut scratch, &mut order),
+            1
+        );
+        let xs: Vec<f64> = dets.iter().map(|d| d.bbox.center.x).collect();
+        assert_eq!(xs, [10.0, 20.0, 30.0]);
+        let mut dets = cars();
+        assert_eq!(
+            rank(&soft, &fit, &fitter, &mut dets, &mut scratch, &mut order),
+            1
+        );
+        let got: Vec<(f64, f32)> = dets.iter().map(|d| (d.bbox.center.x, d.score)).collect();
+        assert_eq!(
+            got,
+            [(10.0, 40.0), (20.0, 20.0), (30.0, 20.0), (11.0, 35.0 * 0.3)]
+        );
+        let bad = RankConfig {
+            overlap_factor: 1.5,
+            ..paper
+        };
+        assert!(
+            bad.validate()
+                .unwrap_err()
+                .to_string()
+                .contains("rank.overlap_factor")
+        );
     }
 
     #[test]

@@ -99,8 +99,8 @@ pub struct DetectStats {
     /// Detections dropped by the size gate (`size_gate.enabled`) or whose points span too little of their fitted
     /// box (`fit.min_span`); not in `detections`.
     pub implausible: usize,
-    /// Detections dropped because their box overlaps a higher-scored one (`rank.max_bev_iou`); not in
-    /// `detections`.
+    /// Detections whose box overlaps a higher-scored one (`rank.max_bev_iou`): dropped (not in `detections`), or
+    /// kept with a lowered score when `rank.overlap_factor` is set.
     pub overlapping: usize,
     /// Detections dropped because their calibrated confidence is below `min_confidence`; not in `detections`.
     pub unconfident: usize,
