@@ -25,9 +25,9 @@
 //!    box along that axis, the box is centred on them; otherwise that axis is not moved. Each move is at most
 //!    `max_shift`.
 //!
-//! This repeats `passes` times, each gathering the points with the last pass's box: a first box a few degrees
-//! and decimetres off can cut off a car's end. The height, the vertical centre and the NMS's removals are
-//! unchanged.
+//! This repeats up to `passes` times, each gathering the points with the last pass's box: a first box a few degrees
+//! and decimetres off can cut off a car's end. It stops early once a pass leaves the box in place (within 1 mm and
+//! 0.01 degrees). The height, the vertical centre and the NMS's removals are unchanged.
 
 use crate::error::{Result, invalid};
 use crate::grid::PointGrid;
@@ -60,7 +60,7 @@ pub struct PointFitConfig {
     /// With the sensor between a box's two faces on an axis, the fraction of the box's size the points must
     /// span on that axis for the box to be centred on them, in [0.5, 1].
     pub full_span: f64,
-    /// Rounds of gathering and fitting, in [1, 5].
+    /// Most rounds of gathering and fitting, in [1, 5]; the fit stops early once a round changes nothing.
     pub passes: u32,
     /// A fitted detection whose points span less than this fraction of both its length and its width is dropped
     /// (and counted in `DetectStats::implausible`); in [0, 1], 0 keeps all.
@@ -186,7 +186,13 @@ impl PointFitter {
         let mut fitted = self.fit_once(cfg, b)?;
         for _ in 1..cfg.passes {
             match self.fit_once(cfg, &fitted) {
-                Some(f) => fitted = f,
+                Some(f) => {
+                    let settled = same_box(&f, &fitted);
+                    fitted = f;
+                    if settled {
+                        break;
+                    }
+                }
                 None => break,
             }
         }
@@ -374,6 +380,16 @@ fn for_each_gathered(
             }
         },
     );
+}
+
+/// Whether a pass left the box where it was (within 1 mm and 0.01 degrees): the next would gather the same points
+/// and give it again.
+fn same_box(a: &Box3, b: &Box3) -> bool {
+    const MM: f64 = 1e-3;
+    (a.center - b.center).norm() < MM
+        && (a.length - b.length).abs() < MM
+        && (a.width - b.width).abs() < MM
+        && wrap_angle(a.yaw - b.yaw).abs() < 0.01f64.to_radians()
 }
 
 /// The heading `yaw0 + k * step`, `|k| <= steps`, of least closeness cost of the points `(xs[i], ys[i])`: first

@@ -112,6 +112,47 @@ fn refits_a_perturbed_box_onto_the_l_shape() {
     }
 }
 
+/// Stopping once a pass leaves the box in place gives the box of every pass run (to 1 mm and 0.01 degrees), on
+/// network-like boxes around cars from all sides; and some fits do stop early.
+#[test]
+fn the_fit_stops_when_a_pass_changes_nothing() {
+    let mut rng = ChaCha8Rng::seed_from_u64(12);
+    let cfg = PointFitConfig {
+        passes: 5,
+        ..fitting()
+    };
+    let mut early = 0;
+    for _ in 0..30 {
+        let (r, az) = (rng.random_range(8.0..40.0), rng.random_range(-1.2..1.2f64));
+        let truth = Box3::new(
+            Vector3::new(r * az.cos(), r * az.sin(), -0.9),
+            rng.random_range(3.6..4.8),
+            rng.random_range(1.6..1.9),
+            1.5,
+            rng.random_range(-3.1..3.1),
+        );
+        let mut guess = truth;
+        guess.yaw += rng.random_range(-0.2..0.2);
+        guess.center.x += rng.random_range(-0.4..0.4);
+        guess.length -= 0.3;
+        let mut f = fitter_over(&scan_of(&truth, &mut rng));
+        let fitted = f.fit(&cfg, &guess).expect("enough points");
+        // Every pass, no stop.
+        let mut all = f.fit_once(&cfg, &guess).expect("enough points");
+        let mut passes_to_settle = None;
+        for k in 1..cfg.passes {
+            let next = f.fit_once(&cfg, &all).expect("enough points");
+            if passes_to_settle.is_none() && same_box(&next, &all) {
+                passes_to_settle = Some(k + 1);
+            }
+            all = next;
+        }
+        assert!(same_box(&fitted, &all), "{fitted:?} against {all:?}");
+        early += usize::from(passes_to_settle.is_some_and(|k| k < cfg.passes));
+    }
+    assert!(early > 0, "no fit settled before its last pass");
+}
+
 /// The gap cut: inside the faces everything; beyond a face away from the sensor, what a chain of steps of at
 /// most `gap` reaches; beyond a face towards the sensor, everything.
 #[test]
