@@ -113,21 +113,21 @@ pub enum TableError {
 }
 
 /// The shipped table (`config/pipeline.toml`'s `[detect.confidence]`, for [`crate::DetectConfig::pipeline`]): fitted
-/// by `velofcn calibrate --seed 11 --frames 300` (the tuning frames; 2319 detections of the shipped model with its
-/// int8 layers, 50% of them true cars at BEV IoU 0.7), for that `[detect]` and `models/velofcn-sim.safetensors`.
+/// by `velofcn calibrate --seed 11 --frames 300` (the tuning frames; 2678 detections of the shipped model with its
+/// int8 layers, 45% of them true cars at BEV IoU 0.7), for that `[detect]` and `models/velofcn-sim.safetensors`.
 const PIPELINE_KNOTS: [(f64, f64); 12] = [
-    (0.0504, 0.0106),
-    (0.565, 0.0233),
-    (0.9514, 0.0275),
-    (1.992, 0.1419),
-    (4.1167, 0.1758),
-    (6.4916, 0.3072),
-    (9.6836, 0.4979),
-    (14.4669, 0.6081),
-    (22.1646, 0.6801),
-    (34.1037, 0.7479),
-    (54.2608, 0.875),
-    (97.4259, 0.958),
+    (0.0689, 0.0133),
+    (0.6296, 0.0133),
+    (1.0763, 0.0556),
+    (2.4376, 0.1356),
+    (4.6734, 0.2378),
+    (7.0951, 0.3711),
+    (10.5425, 0.5756),
+    (15.4068, 0.6289),
+    (23.4194, 0.7089),
+    (34.9844, 0.7889),
+    (55.7094, 0.9133),
+    (99.3327, 0.9744),
 ];
 
 impl ConfidenceConfig {
