@@ -113,21 +113,21 @@ pub enum TableError {
 }
 
 /// The shipped table (`config/pipeline.toml`'s `[detect.confidence]`, for [`crate::DetectConfig::pipeline`]): fitted
-/// by `velofcn calibrate --seed 11 --frames 300` (the tuning frames; 2678 detections of the shipped model with its
-/// int8 layers, 45% of them true cars at BEV IoU 0.7), for that `[detect]` and `models/velofcn-sim.safetensors`.
+/// by `velofcn calibrate --seed 11 --frames 300` (the tuning frames; 3894 detections of the shipped model with its
+/// int8 layers, 33% of them true cars at BEV IoU 0.7), for that `[detect]` and `models/velofcn-sim.safetensors`.
 const PIPELINE_KNOTS: [(f64, f64); 12] = [
-    (0.0689, 0.0133),
-    (0.6296, 0.0133),
-    (1.0763, 0.0556),
-    (2.4376, 0.1356),
-    (4.6734, 0.2378),
-    (7.0951, 0.3711),
-    (10.5425, 0.5756),
-    (15.4068, 0.6289),
-    (23.4194, 0.7089),
-    (34.9844, 0.7889),
-    (55.7094, 0.9133),
-    (99.3327, 0.9744),
+    (0.0767, 0.0107),
+    (0.5667, 0.0107),
+    (0.8609, 0.0138),
+    (1.2452, 0.0414),
+    (2.1788, 0.0537),
+    (3.7762, 0.1304),
+    (6.1248, 0.2224),
+    (10.6217, 0.4525),
+    (18.9996, 0.569),
+    (35.7914, 0.7132),
+    (69.4395, 0.8328),
+    (138.3223, 0.9484),
 ];
 
 impl ConfidenceConfig {
