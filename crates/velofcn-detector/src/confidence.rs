@@ -113,21 +113,21 @@ pub enum TableError {
 }
 
 /// The shipped table (`config/pipeline.toml`'s `[detect.confidence]`, for [`crate::DetectConfig::pipeline`]): fitted
-/// by `velofcn calibrate --seed 11 --frames 300` (the tuning frames; 3894 detections of the shipped model with its
-/// int8 layers, 33% of them true cars at BEV IoU 0.7), for that `[detect]` and `models/velofcn-sim.safetensors`.
+/// by `velofcn calibrate --seed 11 --frames 300` (the tuning frames; 5156 detections of the shipped model with its
+/// int8 layers, 27% of them true cars at BEV IoU 0.7), for that `[detect]` and `models/velofcn-sim.safetensors`.
 const PIPELINE_KNOTS: [(f64, f64); 12] = [
-    (0.0767, 0.0107),
-    (0.5667, 0.0107),
-    (0.8609, 0.0138),
-    (1.2452, 0.0414),
-    (2.1788, 0.0537),
-    (3.7762, 0.1304),
-    (6.1248, 0.2224),
-    (10.6217, 0.4525),
-    (18.9996, 0.569),
-    (35.7914, 0.7132),
-    (69.4395, 0.8328),
-    (138.3223, 0.9484),
+    (0.0457, 0.0012),
+    (0.4824, 0.0035),
+    (0.7539, 0.0173),
+    (1.0005, 0.0173),
+    (1.3054, 0.0197),
+    (1.9639, 0.0592),
+    (3.3818, 0.0916),
+    (6.0334, 0.2517),
+    (11.8956, 0.4698),
+    (25.9449, 0.6462),
+    (60.5555, 0.7923),
+    (139.9873, 0.9486),
 ];
 
 impl ConfidenceConfig {

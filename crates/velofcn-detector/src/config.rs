@@ -145,21 +145,22 @@ impl Default for DetectConfig {
             rank: RankConfig::default(),
             confidence: ConfidenceConfig::default(),
             profile: ProfileConfig::default(),
-            min_confidence: 0.1852,
+            min_confidence: 0.1894,
         }
     }
 }
 
 impl DetectConfig {
     /// The pipeline's detection stage, as `config/pipeline.toml`'s `[detect]` sets it (a test checks the two
-    /// agree): the paper's NMS with delta 2.5 m plus the centre suppression (3 m), the point fit with `min_span`
-    /// 0.6, `trim` 0.01 and up to 4 passes (each pick fitted before its removal too), the size gate and the purity
-    /// ranking with overlaps scored down to 0.3, the shipped confidence table ([`ConfidenceConfig::pipeline`]) and
-    /// its F1-best gate (`min_confidence`), and the profile cue at weight 2 ([`ProfileConfig`]). Not in the paper;
-    /// training's validation runs it.
+    /// agree): the paper's NMS with delta 4 m and mean-of-neighbours boxes plus the centre suppression (3 m), the
+    /// point fit with `min_span` 0.6, `trim` 0.01 and up to 4 passes (each pick fitted before its removal too), the
+    /// size gate and the purity ranking with overlaps scored down to 0.3, the shipped confidence table
+    /// ([`ConfidenceConfig::pipeline`]) and its F1-best gate (`min_confidence`), and the profile cue at weight 2
+    /// ([`ProfileConfig`]). Not in the paper; training's validation runs it.
     pub fn pipeline() -> Self {
         Self {
-            delta: 2.5,
+            delta: 4.0,
+            refine: Refine::MeanOfNeighbours,
             centre_reach: 3.0,
             fit: PointFitConfig {
                 enabled: true,
@@ -185,7 +186,7 @@ impl DetectConfig {
                 weight: 2.0,
                 ..ProfileConfig::default()
             },
-            min_confidence: 0.1852,
+            min_confidence: 0.1894,
             ..Self::default()
         }
     }
