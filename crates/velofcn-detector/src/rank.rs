@@ -122,14 +122,7 @@ pub(crate) fn rank(
         };
         d.score = cfg.score(d.count, d.num_points, purity);
     }
-    order.clear();
-    order.extend(0..detections.len() as u32);
-    order.sort_unstable_by(|&a, &b| {
-        let (sa, sb) = (detections[a as usize].score, detections[b as usize].score);
-        sb.total_cmp(&sa).then(a.cmp(&b))
-    });
-    scratch.clear();
-    scratch.extend(order.iter().map(|&i| detections[i as usize]));
+    by_score(detections, order, scratch);
     detections.clear();
     let (mut overlapping, mut lowered) = (0, 0);
     for i in 0..scratch.len() {
@@ -154,17 +147,22 @@ pub(crate) fn rank(
     }
     if lowered > 0 {
         detections.extend_from_slice(&scratch[..lowered]);
-        order.clear();
-        order.extend(0..detections.len() as u32);
-        order.sort_unstable_by(|&a, &b| {
-            let (sa, sb) = (detections[a as usize].score, detections[b as usize].score);
-            sb.total_cmp(&sa).then(a.cmp(&b))
-        });
-        scratch.clear();
-        scratch.extend(order.iter().map(|&i| detections[i as usize]));
+        by_score(detections, order, scratch);
         std::mem::swap(detections, scratch);
     }
     overlapping
+}
+
+/// `from` ordered by score, high to low (by position among equal scores), into `into`; `order` is scratch.
+fn by_score(from: &[Detection], order: &mut Vec<u32>, into: &mut Vec<Detection>) {
+    order.clear();
+    order.extend(0..from.len() as u32);
+    order.sort_unstable_by(|&a, &b| {
+        let (sa, sb) = (from[a as usize].score, from[b as usize].score);
+        sb.total_cmp(&sa).then(a.cmp(&b))
+    });
+    into.clear();
+    into.extend(order.iter().map(|&i| from[i as usize]));
 }
 
 #[cfg(test)]

@@ -62,6 +62,18 @@ fn fitter_cut_at(pts: &[Vector3<f64>], x_min: f64) -> PointFitter {
     f
 }
 
+/// A car at 8-40 m in any direction within 69 degrees of ahead, of any heading and a car's size.
+fn random_car(rng: &mut ChaCha8Rng) -> Box3 {
+    let (r, az) = (rng.random_range(8.0..40.0), rng.random_range(-1.2..1.2f64));
+    Box3::new(
+        Vector3::new(r * az.cos(), r * az.sin(), -0.9),
+        rng.random_range(3.6..4.8),
+        rng.random_range(1.6..1.9),
+        1.5,
+        rng.random_range(-3.1..3.1),
+    )
+}
+
 fn fitting() -> PointFitConfig {
     PointFitConfig {
         enabled: true,
@@ -75,14 +87,7 @@ fn fitting() -> PointFitConfig {
 fn refits_a_perturbed_box_onto_the_l_shape() {
     let mut rng = ChaCha8Rng::seed_from_u64(5);
     for trial in 0..40 {
-        let (r, az) = (rng.random_range(8.0..40.0), rng.random_range(-1.2..1.2f64));
-        let truth = Box3::new(
-            Vector3::new(r * az.cos(), r * az.sin(), -0.9),
-            rng.random_range(3.6..4.8),
-            rng.random_range(1.6..1.9),
-            1.5,
-            rng.random_range(-3.1..3.1),
-        );
+        let truth = random_car(&mut rng);
         let pts = scan_of(&truth, &mut rng);
         let mut guess = truth;
         let sign = if trial % 2 == 0 { 1.0 } else { -1.0 };
@@ -123,14 +128,7 @@ fn the_fit_stops_when_a_pass_changes_nothing() {
     };
     let mut early = 0;
     for _ in 0..30 {
-        let (r, az) = (rng.random_range(8.0..40.0), rng.random_range(-1.2..1.2f64));
-        let truth = Box3::new(
-            Vector3::new(r * az.cos(), r * az.sin(), -0.9),
-            rng.random_range(3.6..4.8),
-            rng.random_range(1.6..1.9),
-            1.5,
-            rng.random_range(-3.1..3.1),
-        );
+        let truth = random_car(&mut rng);
         let mut guess = truth;
         guess.yaw += rng.random_range(-0.2..0.2);
         guess.center.x += rng.random_range(-0.4..0.4);
