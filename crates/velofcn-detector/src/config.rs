@@ -145,7 +145,7 @@ impl Default for DetectConfig {
             rank: RankConfig::default(),
             confidence: ConfidenceConfig::default(),
             profile: ProfileConfig::default(),
-            min_confidence: 0.1894,
+            min_confidence: 0.0,
         }
     }
 }

@@ -261,13 +261,13 @@ mod tests {
             fitter.push(nalgebra::Vector3::new(20.0 + dx, dy, -0.6), false, 0.5);
         }
         fitter.index();
-        let paper = RankConfig {
+        let hard = RankConfig {
             max_bev_iou: 0.0,
             ..Default::default()
         };
         let soft = RankConfig {
             overlap_factor: 0.3,
-            ..paper
+            ..hard
         };
         let fit = PointFitConfig::default();
         let (mut scratch, mut order) = (Vec::new(), Vec::new());
@@ -281,7 +281,7 @@ mod tests {
         };
         let mut dets = cars();
         assert_eq!(
-            rank(&paper, &fit, &fitter, &mut dets, &mut scratch, &mut order),
+            rank(&hard, &fit, &fitter, &mut dets, &mut scratch, &mut order),
             1
         );
         let xs: Vec<f64> = dets.iter().map(|d| d.bbox.center.x).collect();
@@ -298,7 +298,7 @@ mod tests {
         );
         let bad = RankConfig {
             overlap_factor: 1.5,
-            ..paper
+            ..hard
         };
         assert!(
             bad.validate()
