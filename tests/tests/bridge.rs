@@ -189,14 +189,24 @@ impl IoxTap {
         }
     }
 
-    /// Collects until `n` frames of detections and of tracks came.
-    fn collect(&mut self, n: usize, timeout: Duration) {
-        let end = Instant::now() + timeout;
-        while self.got_dets.len() < n || self.got_tracks.len() < n {
+    /// Collects until detections and tracks of frame `last_seq` came, or, once a frame came,
+    /// until nothing more came for `quiet` (the pipeline dropped the last frames). Fails if no
+    /// frame came within `timeout`.
+    fn collect(&mut self, last_seq: u64, quiet: Duration, timeout: Duration) {
+        let start = Instant::now();
+        let mut heard = start;
+        let reached = |seq: Option<u64>| seq.is_some_and(|s| s >= last_seq);
+        loop {
+            let (d, t) = (self.got_dets.last(), self.got_tracks.last());
+            if reached(d.map(|x| x.0.seq)) && reached(t.map(|x| x.0.seq)) {
+                return;
+            }
+            if d.is_some() && heard.elapsed() > quiet {
+                return;
+            }
             assert!(
-                Instant::now() < end,
-                "iceoryx2 tap: {} frames",
-                self.got_dets.len()
+                start.elapsed() < timeout,
+                "iceoryx2 tap: no frame in {timeout:?}"
             );
             self.waiter
                 .wait(&[&self.dets, &self.tracks], Duration::from_millis(100))
@@ -204,10 +214,12 @@ impl IoxTap {
             while let Some(s) = self.dets.receive().unwrap() {
                 let b = s.payload().as_slice().iter().map(WireBox::from).collect();
                 self.got_dets.push((*s.header(), b));
+                heard = Instant::now();
             }
             while let Some(s) = self.tracks.receive().unwrap() {
                 let t = s.payload().as_slice().iter().map(WireTrack::from).collect();
                 self.got_tracks.push((*s.header(), t));
+                heard = Instant::now();
             }
         }
     }
@@ -233,9 +245,25 @@ fn every_frame_detect_publishes_reaches_a_zenoh_subscriber_unchanged() {
     std::thread::sleep(Duration::from_millis(500));
     const N: usize = 12;
     let _pipeline = start_pipeline(&p, &["--rate", RATE, "--frames", &N.to_string()]).unwrap();
-    iox.collect(N, Duration::from_secs(90));
+    // A debug build on two busy cores can fall behind the rate; infer then skips a map and counts
+    // it. The claim is about the frames detect published, which the iceoryx2 tap sees.
+    let last = N as u64 - 1;
+    iox.collect(last, Duration::from_secs(10), Duration::from_secs(90));
+    let n = iox.got_dets.len();
+    assert!(n >= N / 2, "detect published {n} of {N} frames");
+    assert_eq!(
+        iox.got_tracks.len(),
+        n,
+        "tracks with every detections frame"
+    );
+    let (first, newest) = (&iox.got_dets[0].0, &iox.got_dets[n - 1].0);
+    assert_eq!(
+        unaccounted(first, newest),
+        0,
+        "frames neither published nor counted"
+    );
     tap.wait(Duration::from_secs(30), |t| {
-        t.detections().len() >= N && t.messages("tracks").len() >= N
+        t.detections().len() >= n && t.messages("tracks").len() >= n
     });
     let dets = tap.detections();
     let tracks: Vec<TracksMsg> = tap
@@ -243,12 +271,11 @@ fn every_frame_detect_publishes_reaches_a_zenoh_subscriber_unchanged() {
         .into_iter()
         .map(|v| serde_json::from_value(v).unwrap())
         .collect();
-    assert_eq!((dets.len(), tracks.len()), (N, N), "every frame once");
+    assert_eq!((dets.len(), tracks.len()), (n, n), "every frame once");
     let mut boxes = 0;
     for (i, ((h, want), got)) in iox.got_dets.iter().zip(&dets).enumerate() {
         assert_eq!((got.schema, got.kind.as_str()), (WIRE_SCHEMA, "detections"));
         assert_eq!(got.frame.seq, h.seq, "frame {i}");
-        assert_eq!(got.frame.seq, i as u64);
         assert_eq!(got.frame.sensor_stamp_ns, h.sensor_stamp_ns);
         for st in Stage::ALL {
             let w = h.stamp(st);
@@ -276,17 +303,17 @@ fn every_frame_detect_publishes_reaches_a_zenoh_subscriber_unchanged() {
         assert_eq!(&got.tracks, want, "tracks (ids, boxes) of frame {i}");
     }
     // The simulated street has cars: the comparison covered real boxes and track ids.
-    assert!(boxes > 0, "no detections in {N} frames");
+    assert!(boxes > 0, "no detections in {n} frames");
     assert!(
         tracks.iter().any(|t| !t.tracks.is_empty()),
-        "no tracks in {N} frames"
+        "no tracks in {n} frames"
     );
     let c = bridge.wait_counts(Duration::from_secs(10), |c| {
-        c.detections.received >= N as u64
+        c.detections.received >= n as u64
     });
     assert_eq!(
         (c.detections.published, c.detections.undelivered()),
-        (N as u64, 0),
+        (n as u64, 0),
         "{c:?}"
     );
     assert_eq!(c.detections.dropped_in, 0);
