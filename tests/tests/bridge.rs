@@ -501,17 +501,19 @@ fn a_stalled_or_missing_zenoh_side_never_holds_up_detect() {
         })
         .unwrap();
     let (first, last) = (got[0], got[got.len() - 1]);
-    // detect published every frame ingest made, lost none, at ingest's pace.
-    let d = Stage::Detect.index();
-    assert_eq!(
-        last.stats[d].published, N,
-        "detect published {} of {N}",
-        last.stats[d].published
+    // detect published every frame it received, lost none, at ingest's pace. A slow host can make
+    // infer skip a map or miss ingest's first one: that is upstream of detect and counted there.
+    let (d, i) = (
+        last.stats[Stage::Detect.index()],
+        last.stats[Stage::Infer.index()],
     );
-    assert_eq!(
-        (last.stats[d].dropped_in, last.stats[d].dropped_out),
-        (0, 0)
+    assert_eq!(d.published, d.received, "detect: {d:?}");
+    assert!(
+        d.published >= N - 2,
+        "detect published {} of {N}; infer: {i:?}",
+        d.published
     );
+    assert_eq!((d.dropped_in, d.dropped_out), (0, 0));
     assert_eq!(unaccounted(&first, &last), 0);
     let span_s =
         (last.stamp(Stage::Detect).end_ns - first.stamp(Stage::Detect).end_ns) as f64 * 1e-9;
@@ -521,9 +523,10 @@ fn a_stalled_or_missing_zenoh_side_never_holds_up_detect() {
         "detect ran at {rate:.2} Hz, ingest at 3"
     );
     // Both bridges kept up with iceoryx2 and ran on; the router-less one counted every frame.
-    let c1 = b1.wait_counts(Duration::from_secs(10), |c| c.detections.received >= N);
+    let n = d.published;
+    let c1 = b1.wait_counts(Duration::from_secs(10), |c| c.detections.received >= n);
     assert!(c1.points.received >= N - 1, "{c1:?}");
-    let c2 = b2.wait_counts(Duration::from_secs(10), |c| c.detections.received >= N);
+    let c2 = b2.wait_counts(Duration::from_secs(10), |c| c.detections.received >= n);
     assert_eq!(c2.detections.no_session, c2.detections.received, "{c2:?}");
     assert!(c2.session_failures >= 1, "{c2:?}");
     assert!(b1.proc.alive() && b2.proc.alive());
