@@ -214,10 +214,22 @@ fn reliability(pairs: impl Iterator<Item = (f32, bool)>) -> ([Bin; BINS], f64) {
     (bins, ece)
 }
 
+/// `x` with `digits` decimals, or more where it is small: at least 4 significant digits, so that a knot below
+/// 0.00005 (a score lowered by the size prior) never prints as 0, which the table refuses.
+fn decimals(x: f64, digits: usize) -> String {
+    let lead = if x.is_finite() && x != 0.0 {
+        -x.abs().log10().floor()
+    } else {
+        0.0
+    };
+    let d = digits.max((lead + 3.0).clamp(0.0, 17.0) as usize);
+    format!("{x:.d$}")
+}
+
 fn table_text(t: &ConfidenceConfig, args: &Args, n: usize, rate: f64) -> String {
     let list = |v: &[f64], digits: usize| {
         v.iter()
-            .map(|x| format!("{x:.digits$}"))
+            .map(|&x| decimals(x, digits))
             .collect::<Vec<_>>()
             .join(", ")
     };
@@ -417,6 +429,18 @@ fn draw(title: &str, series: &[(String, [Bin; BINS], f64)]) -> Canvas {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn small_knots_keep_their_significant_digits() {
+        assert_eq!(decimals(12.34567, 4), "12.3457");
+        assert_eq!(decimals(0.0166, 4), "0.01660");
+        assert_eq!(decimals(0.0000166123, 4), "0.00001661");
+        assert_eq!(decimals(0.0, 4), "0.0000");
+        for x in [3.2e-9, 7.7e-6, 0.5, 140.0] {
+            let back: f64 = decimals(x, 4).parse().unwrap();
+            assert!(back > 0.0 && (back - x).abs() <= 1e-3 * x, "{x}");
+        }
+    }
 
     #[test]
     fn reliability_bins_and_ece() {
