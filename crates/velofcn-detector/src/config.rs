@@ -180,13 +180,17 @@ impl DetectConfig {
                 purity_exp: 3.0,
                 max_bev_iou: 0.0,
                 overlap_factor: 0.3,
+                length_mean: 3.8,
+                length_sd: 0.8,
+                width_mean: 1.58,
+                width_sd: 0.3,
             },
             confidence: ConfidenceConfig::pipeline(),
             profile: ProfileConfig {
                 weight: 2.0,
                 ..ProfileConfig::default()
             },
-            min_confidence: 0.1894,
+            min_confidence: 0.1910,
             ..Self::default()
         }
     }

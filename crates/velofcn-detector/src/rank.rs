@@ -11,7 +11,11 @@
 //! `score = count^count_exp * support^support_exp * purity^purity_exp`
 //!
 //! where `support` is the number of candidates the pick removed ([`crate::Detection::num_points`]). The paper is
-//! `(1, 0, 0)`. Detections are then ordered by score, and with `max_bev_iou < 1` a detection whose bird's-eye
+//! `(1, 0, 0)`. With `length_sd > 0` (and likewise `width_sd`) the score is also multiplied by a **size prior**,
+//! `exp(-((length - length_mean) / length_sd)^2 / 2)`, a Gaussian likelihood of the box's fitted length around a
+//! true car's: of two boxes with the same evidence the one with a car's size is likelier to be a car at IoU 0.7
+//! (an IoU that a box 0.7 m too long cannot reach on a 3.8 m car), and boxes stretched over two parked cars or a
+//! hedge rank lower. Detections are then ordered by score, and with `max_bev_iou < 1` a detection whose bird's-eye
 //! box overlaps a higher-scored kept one by more than that IoU is dropped: two vehicles never overlap. With
 //! `overlap_factor > 0` it is kept instead, its score multiplied by that factor, and takes its place among the
 //! others by the lowered score (soft NMS, Bodla et al. 2017, with a constant decay): a fitted box of a car parked
@@ -40,6 +44,14 @@ pub struct RankConfig {
     /// An overlapping detection (see `max_bev_iou`) is kept with its score multiplied by this, in [0, 1]; 0 drops
     /// it.
     pub overlap_factor: f64,
+    /// The size prior's length of a car's fitted box, m, in [0, 20].
+    pub length_mean: f64,
+    /// The size prior's standard deviation of the length, m, in [0, 20]; 0 leaves the length out.
+    pub length_sd: f64,
+    /// The size prior's width of a car's fitted box, m, in [0, 20].
+    pub width_mean: f64,
+    /// The size prior's standard deviation of the width, m, in [0, 20]; 0 leaves the width out.
+    pub width_sd: f64,
 }
 
 impl Default for RankConfig {
@@ -50,6 +62,10 @@ impl Default for RankConfig {
             purity_exp: 0.0,
             max_bev_iou: 1.0,
             overlap_factor: 0.0,
+            length_mean: 0.0,
+            length_sd: 0.0,
+            width_mean: 0.0,
+            width_sd: 0.0,
         }
     }
 }
@@ -73,6 +89,21 @@ impl RankConfig {
             * pow(purity, self.purity_exp)) as f32
     }
 
+    /// The size prior of a box `length` by `width` m (see the module docs): 1 with both standard deviations 0.
+    pub fn size_factor(&self, length: f64, width: f64) -> f32 {
+        let term = |v: f64, mean: f64, sd: f64| {
+            if sd > 0.0 {
+                let z = (v - mean) / sd;
+                -0.5 * z * z
+            } else {
+                0.0
+            }
+        };
+        let log = term(length, self.length_mean, self.length_sd)
+            + term(width, self.width_mean, self.width_sd);
+        log.exp() as f32
+    }
+
     /// Checks every field's range.
     pub fn validate(&self) -> Result<()> {
         for (field, v) in [
@@ -82,6 +113,16 @@ impl RankConfig {
         ] {
             if !(v.is_finite() && (0.0..=8.0).contains(&v)) {
                 return Err(invalid(field, format!("must be in [0, 8], got {v}")));
+            }
+        }
+        for (field, v) in [
+            ("rank.length_mean", self.length_mean),
+            ("rank.length_sd", self.length_sd),
+            ("rank.width_mean", self.width_mean),
+            ("rank.width_sd", self.width_sd),
+        ] {
+            if !(v.is_finite() && (0.0..=20.0).contains(&v)) {
+                return Err(invalid(field, format!("must be in [0, 20] m, got {v}")));
             }
         }
         if !(self.max_bev_iou.is_finite() && (0.0..=1.0).contains(&self.max_bev_iou)) {
@@ -120,7 +161,8 @@ pub(crate) fn rank(
         } else {
             1.0
         };
-        d.score = cfg.score(d.count, d.num_points, purity);
+        d.score =
+            cfg.score(d.count, d.num_points, purity) * cfg.size_factor(d.bbox.length, d.bbox.width);
     }
     by_score(detections, order, scratch);
     detections.clear();
@@ -166,168 +208,4 @@ fn by_score(from: &[Detection], order: &mut Vec<u32>, into: &mut Vec<Detection>)
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn the_default_is_the_count() {
-        let r = RankConfig::default();
-        assert!(r.is_paper() && !r.needs_purity());
-        assert_eq!(r.score(37, 5, 0.2), 37.0);
-    }
-
-    #[test]
-    fn the_score_is_the_product_of_powers() {
-        let r = RankConfig {
-            count_exp: 0.5,
-            support_exp: 0.5,
-            purity_exp: 3.0,
-            max_bev_iou: 0.0,
-            overlap_factor: 0.0,
-        };
-        let want = (16.0f64 * 4.0).sqrt() * 0.5f64.powi(3);
-        assert!((f64::from(r.score(16, 4, 0.5)) - want).abs() < 1e-6);
-        // A pure box outranks a busier one on clutter.
-        assert!(r.score(20, 20, 0.9) > r.score(40, 40, 0.4));
-    }
-
-    fn det(x: f64, count: u32, support: u32) -> Detection {
-        Detection {
-            bbox: velofcn_geom::Box3::new(nalgebra::Vector3::new(x, 0.0, -0.9), 4.0, 1.8, 1.5, 0.0),
-            score: count as f32,
-            count,
-            objectness: 0.9,
-            num_points: support,
-            heading_confidence: 0.5,
-            confidence: 0.5,
-            class: crate::DetectionClass::Vehicle,
-        }
-    }
-
-    /// A car at x = 10 m full of vehicle points, a box on clutter at x = 20 m with a higher count whose points are
-    /// mostly background, and a duplicate of the car shifted 1 m: ranked by purity the car comes first, the
-    /// clutter last, and the duplicate is dropped.
-    #[test]
-    fn purity_ranks_the_car_above_clutter_and_drops_the_overlap() {
-        let mut fitter = PointFitter::default();
-        for i in 0..100 {
-            let (dx, dy) = ((i % 10) as f64 * 0.35 - 1.6, (i / 10) as f64 * 0.16 - 0.75);
-            fitter.push(nalgebra::Vector3::new(10.0 + dx, dy, -0.6), false, 0.95);
-            fitter.push(
-                nalgebra::Vector3::new(20.0 + dx, dy, -0.6),
-                false,
-                if i < 20 { 0.9 } else { 0.1 },
-            );
-        }
-        fitter.index();
-        let cfg = RankConfig {
-            count_exp: 0.5,
-            support_exp: 0.5,
-            purity_exp: 3.0,
-            max_bev_iou: 0.0,
-            overlap_factor: 0.0,
-        };
-        let fit = PointFitConfig::default();
-        let (mut scratch, mut order) = (Vec::new(), Vec::new());
-        let mut dets = vec![det(20.0, 60, 20), det(11.0, 35, 30), det(10.0, 40, 90)];
-        let dropped = rank(&cfg, &fit, &fitter, &mut dets, &mut scratch, &mut order);
-        assert_eq!(dropped, 1);
-        let xs: Vec<f64> = dets.iter().map(|d| d.bbox.center.x).collect();
-        assert_eq!(xs, [10.0, 20.0]);
-        assert!(dets[0].score > dets[1].score);
-        assert_eq!((dets[0].count, dets[1].count), (40, 60));
-        // Keeping all: three boxes, the duplicate between the car and the clutter.
-        let keep = RankConfig {
-            max_bev_iou: 1.0,
-            ..cfg
-        };
-        let mut dets = vec![det(20.0, 60, 20), det(11.0, 35, 30), det(10.0, 40, 90)];
-        assert_eq!(
-            rank(&keep, &fit, &fitter, &mut dets, &mut scratch, &mut order),
-            0
-        );
-        let xs: Vec<f64> = dets.iter().map(|d| d.bbox.center.x).collect();
-        assert_eq!(xs, [10.0, 11.0, 20.0]);
-    }
-
-    /// Soft suppression: with `overlap_factor` 0.3 the duplicate of the car stays, its score 0.3 of its own, and
-    /// goes below the clutter it outscored; the scores of the others, and the order among equal ones, stay.
-    #[test]
-    fn an_overlap_lowers_the_score_with_a_factor() {
-        let mut fitter = PointFitter::default();
-        for i in 0..100 {
-            let (dx, dy) = ((i % 10) as f64 * 0.35 - 1.6, (i / 10) as f64 * 0.16 - 0.75);
-            fitter.push(nalgebra::Vector3::new(10.0 + dx, dy, -0.6), false, 0.95);
-            fitter.push(nalgebra::Vector3::new(20.0 + dx, dy, -0.6), false, 0.5);
-        }
-        fitter.index();
-        let hard = RankConfig {
-            max_bev_iou: 0.0,
-            ..Default::default()
-        };
-        let soft = RankConfig {
-            overlap_factor: 0.3,
-            ..hard
-        };
-        let fit = PointFitConfig::default();
-        let (mut scratch, mut order) = (Vec::new(), Vec::new());
-        let cars = || {
-            vec![
-                det(10.0, 40, 90),
-                det(11.0, 35, 30),
-                det(20.0, 20, 20),
-                det(30.0, 20, 5),
-            ]
-        };
-        let mut dets = cars();
-        assert_eq!(
-            rank(&hard, &fit, &fitter, &mut dets, &mut scratch, &mut order),
-            1
-        );
-        let xs: Vec<f64> = dets.iter().map(|d| d.bbox.center.x).collect();
-        assert_eq!(xs, [10.0, 20.0, 30.0]);
-        let mut dets = cars();
-        assert_eq!(
-            rank(&soft, &fit, &fitter, &mut dets, &mut scratch, &mut order),
-            1
-        );
-        let got: Vec<(f64, f32)> = dets.iter().map(|d| (d.bbox.center.x, d.score)).collect();
-        assert_eq!(
-            got,
-            [(10.0, 40.0), (20.0, 20.0), (30.0, 20.0), (11.0, 35.0 * 0.3)]
-        );
-        let bad = RankConfig {
-            overlap_factor: 1.5,
-            ..hard
-        };
-        assert!(
-            bad.validate()
-                .unwrap_err()
-                .to_string()
-                .contains("rank.overlap_factor")
-        );
-    }
-
-    #[test]
-    fn out_of_range_settings_are_named() {
-        let cases = [
-            (
-                RankConfig {
-                    purity_exp: -1.0,
-                    ..Default::default()
-                },
-                "rank.purity_exp",
-            ),
-            (
-                RankConfig {
-                    max_bev_iou: 1.5,
-                    ..Default::default()
-                },
-                "rank.max_bev_iou",
-            ),
-        ];
-        for (bad, field) in cases {
-            assert!(bad.validate().unwrap_err().to_string().contains(field));
-        }
-    }
-}
+mod tests;
