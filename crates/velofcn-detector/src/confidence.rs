@@ -113,21 +113,21 @@ pub enum TableError {
 }
 
 /// The shipped table (`config/pipeline.toml`'s `[detect.confidence]`, for [`crate::DetectConfig::pipeline`]): fitted
-/// by `velofcn calibrate --seed 11 --frames 300` (the tuning frames; 5156 detections of the shipped model with its
+/// by `velofcn calibrate --seed 11 --frames 300` (the tuning frames; 5262 detections of the shipped model with its
 /// int8 layers, 27% of them true cars at BEV IoU 0.7), for that `[detect]` and `models/velofcn-sim.safetensors`.
 const PIPELINE_KNOTS: [(f64, f64); 12] = [
-    (0.01192, 0.00116),
-    (0.2234, 0.00348),
-    (0.508, 0.00348),
-    (0.7461, 0.02552),
-    (1.0172, 0.02552),
-    (1.3852, 0.02668),
-    (2.307, 0.07773),
-    (4.2606, 0.1868),
-    (8.4098, 0.4142),
-    (19.3325, 0.6763),
-    (50.0343, 0.8828),
-    (125.8092, 0.9754),
+    (0.01631, 0.001136),
+    (0.2351, 0.006818),
+    (0.5109, 0.006818),
+    (0.7459, 0.02614),
+    (1.0172, 0.02614),
+    (1.3769, 0.02614),
+    (2.2927, 0.07159),
+    (4.1948, 0.1898),
+    (8.3473, 0.4034),
+    (19.0885, 0.6807),
+    (49.4709, 0.8761),
+    (125.0203, 0.9735),
 ];
 
 impl ConfidenceConfig {

@@ -190,7 +190,7 @@ impl DetectConfig {
                 weight: 2.0,
                 ..ProfileConfig::default()
             },
-            min_confidence: 0.1910,
+            min_confidence: 0.1985,
             ..Self::default()
         }
     }

@@ -367,7 +367,12 @@ impl Detector {
                 }
             };
             bbox.yaw = wrap_angle(bbox.yaw);
-            if fit_picks && let Some(b) = fitter.fit(&config.fit, &bbox) {
+            // A fit without a car's size (often one stretched over two parked cars) would remove a neighbour's
+            // candidates: the pick keeps its network box, for the removal and as the detection.
+            if fit_picks
+                && let Some(b) = fitter.fit(&config.fit, &bbox)
+                && config.size_gate.admits(b.length, b.width)
+            {
                 bbox = b;
             }
             removed[i] = true;

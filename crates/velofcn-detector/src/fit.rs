@@ -76,8 +76,10 @@ pub struct PointFitConfig {
     pub gap: f64,
     /// Whether each NMS pick is fitted before it removes the candidates inside it: the removal then uses the box
     /// moved and turned onto the points, so the candidates on the car's seen faces go with it (instead of
-    /// picking duplicates) and fewer of a close neighbour's do. The fit stage then refits the detections from
-    /// those boxes.
+    /// picking duplicates) and fewer of a close neighbour's do. A fitted box that the size gate would drop
+    /// (with `size_gate.enabled`; often a fit stretched over two parked cars) is not used: the pick keeps its
+    /// network box, so it does not remove the neighbour's candidates. The fit stage then refits the detections
+    /// from those boxes.
     pub before_removal: bool,
 }
 

@@ -99,3 +99,69 @@ fn a_pick_fitted_before_removal_takes_its_whole_car() {
     assert_eq!(fitted.len(), 1, "{fitted:?}");
     assert!((fitted[0] - 10.0).abs() < 0.05, "{fitted:?}");
 }
+
+/// Two cars parked end to end 0.2 m apart along y = -0.9 (seen from the side and the near end), each cell's
+/// candidate predicting its own car's box. The first pick's fit follows the row of points into the second car;
+/// unchecked, that stretched box removes the second car's candidates. When the size gate would drop the fitted
+/// box, the pick keeps its network box and the second car gets its own detection.
+#[test]
+fn a_pick_whose_fit_fails_the_size_gate_removes_with_its_network_box() {
+    let car = |x: f64| flat_corners(&Box3::new(Vector3::new(x, 0.0, -1.0), 4.0, 1.8, 1.5, 0.0));
+    let mut cells = Vec::new();
+    for i in 0..19 {
+        cells.push((Vector3::new(8.0, -0.9 + 0.1 * i as f64, -1.0), car(10.0)));
+    }
+    for i in 1..=40 {
+        cells.push((Vector3::new(8.0 + 0.1 * i as f64, -0.9, -1.0), car(10.0)));
+    }
+    for i in 0..=40 {
+        cells.push((Vector3::new(12.2 + 0.1 * i as f64, -0.9, -1.0), car(14.2)));
+    }
+    let run = |gate: bool| {
+        let mut d = Detector::new(DetectConfig {
+            fit: PointFitConfig {
+                enabled: true,
+                before_removal: true,
+                passes: 4,
+                ..PointFitConfig::default()
+            },
+            size_gate: crate::SizeGate {
+                enabled: gate,
+                max_length: 4.4,
+                ..crate::SizeGate::default()
+            },
+            ..DetectConfig::default()
+        })
+        .unwrap();
+        for (i, (p, corners)) in cells.iter().enumerate() {
+            d.fitter.push(*p, false, 0.9);
+            d.admit(&Candidate {
+                cell: i as u32,
+                point: *p,
+                objectness: 0.9,
+                flip: 0.5,
+                corners: *corners,
+                score: 0,
+            });
+        }
+        d.fitter.index();
+        d.nms(true);
+        d.detections
+            .iter()
+            .map(|x| (x.bbox.center.x, x.bbox.length))
+            .collect::<Vec<_>>()
+    };
+    // Unchecked, both fits run over the gap: 5.5 m from x = 8 and 5.3 m back from the second car's far end.
+    let stretched = run(false);
+    assert_eq!(stretched.len(), 2, "{stretched:?}");
+    assert!(stretched.iter().all(|&(_, l)| l > 5.0), "{stretched:?}");
+    // Gated, each pick keeps its network box: the two cars, 4 m each.
+    let kept = run(true);
+    assert_eq!(kept.len(), 2, "{kept:?}");
+    for ((x, l), want) in kept.iter().zip([10.0, 14.2]) {
+        assert!(
+            (x - want).abs() < 1e-6 && (l - 4.0).abs() < 1e-6,
+            "{kept:?}"
+        );
+    }
+}
