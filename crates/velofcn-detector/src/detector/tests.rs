@@ -45,6 +45,29 @@ fn centre_reach_removes_candidates_whose_box_centre_is_inside_the_pick() {
     assert_eq!(run(3.0), 1);
 }
 
+/// Runs the NMS of `d` on one candidate per `(point, corners)` cell (vehicle probability 0.9), with the points
+/// indexed for the fit.
+fn nms_on<'a>(
+    d: &'a mut Detector,
+    cells: &[(Vector3<f64>, [f64; CODE])],
+    fit_picks: bool,
+) -> &'a [Detection] {
+    for (i, (p, corners)) in cells.iter().enumerate() {
+        d.fitter.push(*p, false, 0.9);
+        d.admit(&Candidate {
+            cell: i as u32,
+            point: *p,
+            objectness: 0.9,
+            flip: 0.5,
+            corners: *corners,
+            score: 0,
+        });
+    }
+    d.fitter.index();
+    d.nms(fit_picks);
+    &d.detections
+}
+
 /// A car on x in [8, 12] whose candidates (on its near face at x = 8 and its side at y = -0.9) all predict the box
 /// 0.7 m too far away. The paper's removal with that box leaves the candidates within 0.6 m of the near face,
 /// each of which then picks the same box for itself (25 detections); fitted first (`before_removal`), the pick's
@@ -75,20 +98,8 @@ fn a_pick_fitted_before_removal_takes_its_whole_car() {
             ..DetectConfig::default()
         })
         .unwrap();
-        for (i, p) in surface.iter().enumerate() {
-            d.fitter.push(*p, false, 0.9);
-            d.admit(&Candidate {
-                cell: i as u32,
-                point: *p,
-                objectness: 0.9,
-                flip: 0.5,
-                corners: flat,
-                score: 0,
-            });
-        }
-        d.fitter.index();
-        d.nms(before_removal);
-        d.detections
+        let cells: Vec<_> = surface.iter().map(|p| (*p, flat)).collect();
+        nms_on(&mut d, &cells, before_removal)
             .iter()
             .map(|x| x.bbox.center.x)
             .collect::<Vec<_>>()
@@ -133,20 +144,7 @@ fn a_pick_whose_fit_fails_the_size_gate_removes_with_its_network_box() {
             ..DetectConfig::default()
         })
         .unwrap();
-        for (i, (p, corners)) in cells.iter().enumerate() {
-            d.fitter.push(*p, false, 0.9);
-            d.admit(&Candidate {
-                cell: i as u32,
-                point: *p,
-                objectness: 0.9,
-                flip: 0.5,
-                corners: *corners,
-                score: 0,
-            });
-        }
-        d.fitter.index();
-        d.nms(true);
-        d.detections
+        nms_on(&mut d, &cells, true)
             .iter()
             .map(|x| (x.bbox.center.x, x.bbox.length))
             .collect::<Vec<_>>()
