@@ -23,6 +23,8 @@ pub struct Detector {
     ranked: Vec<Detection>,
     hist: Vec<u32>,
     removed: Vec<bool>,
+    /// Per NMS detection: whether its pick's fit failed the size gate (see `PointFitConfig::before_removal`).
+    misfit: Vec<bool>,
     index: NeighbourIndex,
     grid: PointGrid,
     detections: Vec<Detection>,
@@ -58,6 +60,7 @@ impl Detector {
             ranked: Vec::new(),
             hist: Vec::new(),
             removed: Vec::new(),
+            misfit: Vec::new(),
             index: NeighbourIndex::new(),
             grid: PointGrid::default(),
             detections: Vec::new(),
@@ -136,15 +139,21 @@ impl Detector {
         let before = self.detections.len();
         if self.config.fit.enabled {
             let (fitter, cfg, stats) = (&mut self.fitter, &self.config.fit, &mut self.stats);
-            self.detections
-                .retain_mut(|d| match fitter.fit(cfg, &d.bbox) {
+            // A pick whose fit failed the size gate would refit from the same box to the same fit: dropped now.
+            let mut misfit = self.misfit.iter();
+            self.detections.retain_mut(|d| {
+                if misfit.next() == Some(&true) {
+                    return false;
+                }
+                match fitter.fit(cfg, &d.bbox) {
                     Some(b) => {
                         d.bbox = b;
                         stats.fitted += 1;
                         fitter.span() >= cfg.min_span
                     }
                     None => true,
-                });
+                }
+            });
         }
         let gate = self.config.size_gate;
         self.detections
@@ -328,6 +337,7 @@ impl Detector {
             order,
             hist,
             removed,
+            misfit,
             index,
             grid,
             detections,
@@ -336,6 +346,7 @@ impl Detector {
             ..
         } = self;
         detections.clear();
+        misfit.clear();
         index.count(vecs, config.delta, counts);
         for (c, &s) in candidates.iter_mut().zip(counts.iter()) {
             c.score = s;
@@ -369,11 +380,13 @@ impl Detector {
             bbox.yaw = wrap_angle(bbox.yaw);
             // A fit without a car's size (often one stretched over two parked cars) would remove a neighbour's
             // candidates: the pick keeps its network box, for the removal and as the detection.
-            if fit_picks
-                && let Some(b) = fitter.fit(&config.fit, &bbox)
-                && config.size_gate.admits(b.length, b.width)
-            {
-                bbox = b;
+            let mut unfit = false;
+            if fit_picks && let Some(b) = fitter.fit(&config.fit, &bbox) {
+                if config.size_gate.admits(b.length, b.width) {
+                    bbox = b;
+                } else {
+                    unfit = true;
+                }
             }
             removed[i] = true;
             let mut support = 1u32;
@@ -401,6 +414,7 @@ impl Detector {
                     }
                 });
             }
+            misfit.push(unfit);
             detections.push(Detection {
                 bbox,
                 score: counts[i] as f32,

@@ -78,8 +78,9 @@ pub struct PointFitConfig {
     /// moved and turned onto the points, so the candidates on the car's seen faces go with it (instead of
     /// picking duplicates) and fewer of a close neighbour's do. A fitted box that the size gate would drop
     /// (with `size_gate.enabled`; often a fit stretched over two parked cars) is not used: the pick keeps its
-    /// network box, so it does not remove the neighbour's candidates. The fit stage then refits the detections
-    /// from those boxes.
+    /// network box, so it does not remove the neighbour's candidates, and its detection is dropped (counted in
+    /// `DetectStats::implausible`) without the refit, which from the same box would give the same fit. The fit
+    /// stage then refits the other detections from their boxes.
     pub before_removal: bool,
 }
 

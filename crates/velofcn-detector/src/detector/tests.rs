@@ -113,8 +113,10 @@ fn a_pick_fitted_before_removal_takes_its_whole_car() {
 
 /// Two cars parked end to end 0.2 m apart along y = -0.9 (seen from the side and the near end), each cell's
 /// candidate predicting its own car's box. The first pick's fit follows the row of points into the second car;
-/// unchecked, that stretched box removes the second car's candidates. When the size gate would drop the fitted
-/// box, the pick keeps its network box and the second car gets its own detection.
+/// unchecked, that stretched box removes the second car's near candidates, and the rest pick another stretched
+/// box. When the size gate would drop the fitted box, the pick removes with its network box, so each car's
+/// candidates stay with it, and the pick is marked a misfit: `detect` drops it without refitting (the refit
+/// from the same box would give the same fit).
 #[test]
 fn a_pick_whose_fit_fails_the_size_gate_removes_with_its_network_box() {
     let car = |x: f64| flat_corners(&Box3::new(Vector3::new(x, 0.0, -1.0), 4.0, 1.8, 1.5, 0.0));
@@ -144,18 +146,21 @@ fn a_pick_whose_fit_fails_the_size_gate_removes_with_its_network_box() {
             ..DetectConfig::default()
         })
         .unwrap();
-        nms_on(&mut d, &cells, true)
+        let boxes: Vec<_> = nms_on(&mut d, &cells, true)
             .iter()
             .map(|x| (x.bbox.center.x, x.bbox.length))
-            .collect::<Vec<_>>()
+            .collect();
+        (boxes, d.misfit.clone())
     };
     // Unchecked, both fits run over the gap: 5.5 m from x = 8 and 5.3 m back from the second car's far end.
-    let stretched = run(false);
+    let (stretched, misfit) = run(false);
     assert_eq!(stretched.len(), 2, "{stretched:?}");
+    assert_eq!(misfit, [false, false]);
     assert!(stretched.iter().all(|&(_, l)| l > 5.0), "{stretched:?}");
     // Gated, each pick keeps its network box: the two cars, 4 m each.
-    let kept = run(true);
+    let (kept, misfit) = run(true);
     assert_eq!(kept.len(), 2, "{kept:?}");
+    assert_eq!(misfit, [true, true]);
     for ((x, l), want) in kept.iter().zip([10.0, 14.2]) {
         assert!(
             (x - want).abs() < 1e-6 && (l - 4.0).abs() < 1e-6,
