@@ -9,15 +9,20 @@ fn the_default_is_the_count() {
     assert_eq!(r.score(37, 5, 0.2), 37.0);
 }
 
-#[test]
-fn the_score_is_the_product_of_powers() {
-    let r = RankConfig {
+/// The shipped exponents, with any overlap dropped.
+fn purity_ranking() -> RankConfig {
+    RankConfig {
         count_exp: 0.5,
         support_exp: 0.5,
         purity_exp: 3.0,
         max_bev_iou: 0.0,
         ..Default::default()
-    };
+    }
+}
+
+#[test]
+fn the_score_is_the_product_of_powers() {
+    let r = purity_ranking();
     let want = (16.0f64 * 4.0).sqrt() * 0.5f64.powi(3);
     assert!((f64::from(r.score(16, 4, 0.5)) - want).abs() < 1e-6);
     // A pure box outranks a busier one on clutter.
@@ -48,14 +53,8 @@ fn the_size_prior_is_a_gaussian_in_length_and_width() {
 /// is the product of powers times the prior.
 #[test]
 fn the_size_prior_ranks_the_car_sized_box_first() {
-    let mut fitter = PointFitter::default();
-    for i in 0..100 {
-        let (dx, dy) = ((i % 10) as f64 * 0.35 - 1.6, (i / 10) as f64 * 0.16 - 0.75);
-        for x in [10.0, 20.0] {
-            fitter.push(nalgebra::Vector3::new(x + dx, dy, -0.6), false, 0.9);
-        }
-    }
-    fitter.index();
+    // No purity in these scores: the fitter's points are not read.
+    let fitter = PointFitter::default();
     let cfg = RankConfig {
         length_mean: 3.8,
         length_sd: 0.5,
@@ -115,13 +114,7 @@ fn purity_ranks_the_car_above_clutter_and_drops_the_overlap() {
         );
     }
     fitter.index();
-    let cfg = RankConfig {
-        count_exp: 0.5,
-        support_exp: 0.5,
-        purity_exp: 3.0,
-        max_bev_iou: 0.0,
-        ..Default::default()
-    };
+    let cfg = purity_ranking();
     let fit = PointFitConfig::default();
     let (mut scratch, mut order) = (Vec::new(), Vec::new());
     let mut dets = vec![det(20.0, 60, 20), det(11.0, 35, 30), det(10.0, 40, 90)];
@@ -149,13 +142,8 @@ fn purity_ranks_the_car_above_clutter_and_drops_the_overlap() {
 /// goes below the clutter it outscored; the scores of the others, and the order among equal ones, stay.
 #[test]
 fn an_overlap_lowers_the_score_with_a_factor() {
-    let mut fitter = PointFitter::default();
-    for i in 0..100 {
-        let (dx, dy) = ((i % 10) as f64 * 0.35 - 1.6, (i / 10) as f64 * 0.16 - 0.75);
-        fitter.push(nalgebra::Vector3::new(10.0 + dx, dy, -0.6), false, 0.95);
-        fitter.push(nalgebra::Vector3::new(20.0 + dx, dy, -0.6), false, 0.5);
-    }
-    fitter.index();
+    // No purity in these scores: the fitter's points are not read.
+    let fitter = PointFitter::default();
     let hard = RankConfig {
         max_bev_iou: 0.0,
         ..Default::default()
