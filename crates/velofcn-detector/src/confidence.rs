@@ -113,21 +113,21 @@ pub enum TableError {
 }
 
 /// The shipped table (`config/pipeline.toml`'s `[detect.confidence]`, for [`crate::DetectConfig::pipeline`]): fitted
-/// by `velofcn calibrate --seed 11 --frames 300` (the tuning frames; 5262 detections of the shipped model with its
-/// int8 layers, 27% of them true cars at BEV IoU 0.7), for that `[detect]` and `models/velofcn-sim.safetensors`.
+/// by `velofcn calibrate --seed 11 --frames 300` (the tuning frames; 5826 detections of the shipped model with its
+/// int8 layers, 26% of them true cars at BEV IoU 0.7), for that `[detect]` and `models/velofcn-sim.safetensors`.
 const PIPELINE_KNOTS: [(f64, f64); 12] = [
-    (0.01631, 0.001136),
-    (0.2351, 0.006818),
-    (0.5109, 0.006818),
-    (0.7459, 0.02614),
-    (1.0172, 0.02614),
-    (1.3769, 0.02614),
-    (2.2927, 0.07159),
-    (4.1948, 0.1898),
-    (8.3473, 0.4034),
-    (19.0885, 0.6807),
-    (49.4709, 0.8761),
-    (125.0203, 0.9735),
+    (0.00967, 0.001027),
+    (0.1848, 0.01129),
+    (0.4377, 0.01129),
+    (0.686, 0.01848),
+    (0.9559, 0.01848),
+    (1.2873, 0.02977),
+    (1.996, 0.06674),
+    (3.7289, 0.1468),
+    (7.6279, 0.3563),
+    (17.4891, 0.6294),
+    (46.6759, 0.8532),
+    (121.042, 0.9636),
 ];
 
 impl ConfidenceConfig {

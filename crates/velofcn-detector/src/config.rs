@@ -153,10 +153,11 @@ impl Default for DetectConfig {
 impl DetectConfig {
     /// The pipeline's detection stage, as `config/pipeline.toml`'s `[detect]` sets it (a test checks the two
     /// agree): the paper's NMS with delta 4 m and mean-of-neighbours boxes plus the centre suppression (3 m), the
-    /// point fit with `min_span` 0.6, `trim` 0.01 and up to 4 passes (each pick fitted before its removal too), the
-    /// size gate and the purity ranking with overlaps scored down to 0.3, the shipped confidence table
-    /// ([`ConfidenceConfig::pipeline`]) and its F1-best gate (`min_confidence`), and the profile cue at weight 2
-    /// ([`ProfileConfig`]). Not in the paper; training's validation runs it.
+    /// point fit with `min_span` 0.6, `trim` 0.01 and up to 4 passes (each pick fitted before its removal too, and
+    /// a fit the size gate drops tried again a quarter-turn round), the size gate and the purity ranking with
+    /// overlaps scored down to 0.3, the shipped confidence table ([`ConfidenceConfig::pipeline`]) and its F1-best
+    /// gate (`min_confidence`), and the profile cue at weight 2 ([`ProfileConfig`]). Not in the paper; training's
+    /// validation runs it.
     pub fn pipeline() -> Self {
         Self {
             delta: 4.0,
@@ -168,6 +169,7 @@ impl DetectConfig {
                 passes: 4,
                 trim: 0.01,
                 before_removal: true,
+                quarter_turn: true,
                 ..PointFitConfig::default()
             },
             size_gate: SizeGate {
@@ -190,7 +192,7 @@ impl DetectConfig {
                 weight: 2.0,
                 ..ProfileConfig::default()
             },
-            min_confidence: 0.1985,
+            min_confidence: 0.1895,
             ..Self::default()
         }
     }

@@ -139,14 +139,16 @@ impl Detector {
         let before = self.detections.len();
         if self.config.fit.enabled {
             let (fitter, cfg, stats) = (&mut self.fitter, &self.config.fit, &mut self.stats);
+            let gate = &self.config.size_gate;
             // A pick whose fit failed the size gate would refit from the same box to the same fit: dropped now.
             let mut misfit = self.misfit.iter();
             self.detections.retain_mut(|d| {
                 if misfit.next() == Some(&true) {
                     return false;
                 }
-                match fitter.fit(cfg, &d.bbox) {
-                    Some(b) => {
+                match fitter.fit_gated(cfg, gate, &d.bbox) {
+                    // A fit the size gate does not admit (Err) is dropped below.
+                    Some(Ok(b) | Err(b)) => {
                         d.bbox = b;
                         stats.fitted += 1;
                         fitter.span() >= cfg.min_span
@@ -381,11 +383,11 @@ impl Detector {
             // A fit without a car's size (often one stretched over two parked cars) would remove a neighbour's
             // candidates: the pick keeps its network box, for the removal and as the detection.
             let mut unfit = false;
-            if fit_picks && let Some(b) = fitter.fit(&config.fit, &bbox) {
-                if config.size_gate.admits(b.length, b.width) {
-                    bbox = b;
-                } else {
-                    unfit = true;
+            if fit_picks {
+                match fitter.fit_gated(&config.fit, &config.size_gate, &bbox) {
+                    Some(Ok(b)) => bbox = b,
+                    Some(Err(_)) => unfit = true,
+                    None => {}
                 }
             }
             removed[i] = true;

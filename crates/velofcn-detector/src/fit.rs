@@ -29,6 +29,7 @@
 //! and decimetres off can cut off a car's end. It stops early once a pass leaves the box in place (within 1 mm and
 //! 0.01 degrees). The height, the vertical centre and the NMS's removals are unchanged.
 
+use crate::config::SizeGate;
 use crate::error::{Result, invalid};
 use crate::grid::PointGrid;
 use crate::heading::ProfileConfig;
@@ -82,6 +83,11 @@ pub struct PointFitConfig {
     /// `DetectStats::implausible`) without the refit, which from the same box would give the same fit. The fit
     /// stage then refits the other detections from their boxes.
     pub before_removal: bool,
+    /// Whether a fit that the size gate would drop is tried once more from the box turned a quarter-turn (same
+    /// length and width). In a row of parked cars the network's box often lies across the car, its length along
+    /// the row; the heading search (at most 45 degrees either way) cannot turn it, so the fit grows the width
+    /// to the car's length and the gate drops a car it had found. Only with `size_gate.enabled`.
+    pub quarter_turn: bool,
 }
 
 impl Default for PointFitConfig {
@@ -102,6 +108,7 @@ impl Default for PointFitConfig {
             face_band: 0.3,
             gap: 0.3,
             before_removal: false,
+            quarter_turn: false,
         }
     }
 }
@@ -200,6 +207,34 @@ impl PointFitter {
             }
         }
         Some(fitted)
+    }
+
+    /// [`PointFitter::fit`] checked against the size gate: `Some(Ok(box))` when the gate admits the fit,
+    /// `Some(Err(box))` when it does not (the first fit), `None` with too few points. With `cfg.quarter_turn`, a fit
+    /// the gate drops is tried again from `b` turned by 90 degrees, and that fit is used when the gate admits it.
+    /// [`PointFitter::span`] is then the last fit's.
+    pub(crate) fn fit_gated(
+        &mut self,
+        cfg: &PointFitConfig,
+        gate: &SizeGate,
+        b: &Box3,
+    ) -> Option<std::result::Result<Box3, Box3>> {
+        let first = self.fit(cfg, b)?;
+        if gate.admits(first.length, first.width) {
+            return Some(Ok(first));
+        }
+        if cfg.quarter_turn {
+            let turned = Box3 {
+                yaw: wrap_angle(b.yaw + std::f64::consts::FRAC_PI_2),
+                ..*b
+            };
+            if let Some(f) = self.fit(cfg, &turned)
+                && gate.admits(f.length, f.width)
+            {
+                return Some(Ok(f));
+            }
+        }
+        Some(Err(first))
     }
 
     /// How much of the last fitted box its points span: the larger of their trimmed extent over the length and

@@ -270,6 +270,83 @@ fn a_cut_car_is_not_pulled_onto_the_cut() {
     assert!(pulled.center.x - truth.center.x > 0.5, "{pulled:?}");
 }
 
+/// A network box lying across its car (turned 90 degrees, a car's length and width) fits into a box as long as
+/// the car both ways, which the size gate drops: the L-shape cost cannot tell the two axes apart. With
+/// `quarter_turn` the fit from the box turned back is used: it fits the car (BEV IoU >= 0.85, heading within
+/// 1.5 degrees up to a half-turn), on cars seen from any side at 8-40 m (at least 25 of 30 show two faces).
+#[test]
+fn a_box_across_its_car_is_turned_when_the_gate_drops_its_fit() {
+    let mut rng = ChaCha8Rng::seed_from_u64(21);
+    let gate = SizeGate {
+        enabled: true,
+        ..SizeGate::default()
+    };
+    let turning = PointFitConfig {
+        quarter_turn: true,
+        ..fitting()
+    };
+    let mut turned = 0;
+    for trial in 0..30 {
+        let truth = random_car(&mut rng);
+        let mut across = truth;
+        across.yaw += std::f64::consts::FRAC_PI_2 + rng.random_range(-0.1..0.1);
+        let mut f = fitter_over(&scan_of(&truth, &mut rng));
+        // A car seen end-on shows one face, which fits either way: skipped.
+        let Some(Err(dropped)) = f.fit_gated(&fitting(), &gate, &across) else {
+            continue;
+        };
+        turned += 1;
+        assert!(dropped.width > gate.max_width, "trial {trial}: {dropped:?}");
+        let Some(Ok(fitted)) = f.fit_gated(&turning, &gate, &across) else {
+            panic!("trial {trial}: the turned fit is not admitted");
+        };
+        let iou = bev_iou(&fitted, &truth);
+        let dyaw = wrap_angle(2.0 * (fitted.yaw - truth.yaw))
+            .abs()
+            .to_degrees()
+            / 2.0;
+        assert!(iou >= 0.85, "trial {trial}: IoU {iou:.3}");
+        assert!(dyaw <= 1.5, "trial {trial}: heading off by {dyaw:.1} deg");
+    }
+    assert!(
+        turned >= 25,
+        "only {turned} of 30 fits dropped without the turn"
+    );
+}
+
+/// The turn changes nothing for a fit the gate admits, and a fit the gate drops either way comes back as the
+/// first one (`Err`); without the gate nothing is dropped.
+#[test]
+fn the_quarter_turn_acts_only_on_fits_the_gate_drops() {
+    let mut rng = ChaCha8Rng::seed_from_u64(22);
+    let gate = SizeGate {
+        enabled: true,
+        ..SizeGate::default()
+    };
+    let turning = PointFitConfig {
+        quarter_turn: true,
+        ..fitting()
+    };
+    let truth = random_car(&mut rng);
+    let mut f = fitter_over(&scan_of(&truth, &mut rng));
+    let plain = f.fit(&fitting(), &truth).unwrap();
+    assert_eq!(f.fit_gated(&turning, &gate, &truth), Some(Ok(plain)));
+    // A 9 m bus: too long whichever way it is turned.
+    let bus = Box3 {
+        length: 9.0,
+        width: 2.5,
+        ..truth
+    };
+    let mut f = fitter_over(&scan_of(&bus, &mut rng));
+    let first = f.fit(&fitting(), &bus).unwrap();
+    assert_eq!(f.fit_gated(&turning, &gate, &bus), Some(Err(first)));
+    let open = SizeGate::default();
+    assert_eq!(f.fit_gated(&turning, &open, &bus), Some(Ok(first)));
+    // Too few points: no fit.
+    let mut empty = fitter_over(&[]);
+    assert_eq!(empty.fit_gated(&turning, &gate, &bus), None);
+}
+
 #[test]
 fn bad_settings_are_named() {
     assert!(PointFitConfig::default().validate().is_ok());
