@@ -114,20 +114,20 @@ pub enum TableError {
 
 /// The shipped table (`config/pipeline.toml`'s `[detect.confidence]`, for [`crate::DetectConfig::pipeline`]): fitted
 /// by `velofcn calibrate --seed 11 --frames 300` (the tuning frames; 5826 detections of the shipped model with its
-/// int8 layers, 26% of them true cars at BEV IoU 0.7), for that `[detect]` and `models/velofcn-sim.safetensors`.
+/// int8 layers, 27% of them true cars at BEV IoU 0.7), for that `[detect]` and `models/velofcn-sim.safetensors`.
 const PIPELINE_KNOTS: [(f64, f64); 12] = [
-    (0.00967, 0.001027),
-    (0.1848, 0.01129),
-    (0.4377, 0.01129),
-    (0.686, 0.01848),
-    (0.9559, 0.01848),
-    (1.2873, 0.02977),
-    (1.996, 0.06674),
-    (3.7289, 0.1468),
-    (7.6279, 0.3563),
-    (17.4891, 0.6294),
-    (46.6759, 0.8532),
-    (121.042, 0.9636),
+    (0.00967, 0.005133),
+    (0.1848, 0.00924),
+    (0.4377, 0.01335),
+    (0.686, 0.01745),
+    (0.9559, 0.02361),
+    (1.2873, 0.03799),
+    (1.996, 0.0729),
+    (3.7289, 0.1735),
+    (7.6279, 0.4055),
+    (17.4891, 0.6807),
+    (46.6759, 0.886),
+    (121.042, 0.974),
 ];
 
 impl ConfidenceConfig {

@@ -1,5 +1,6 @@
 //! Settings of the detection stage (the `[detect]` table of the pipeline TOML).
 
+use crate::complete::CompleteConfig;
 use crate::confidence::ConfidenceConfig;
 use crate::error::{Result, invalid};
 use crate::fit::PointFitConfig;
@@ -68,6 +69,9 @@ pub struct DetectConfig {
     pub confidence: ConfidenceConfig,
     /// Not in the paper: the profile cue for the front/rear vote (`[detect.profile]`, off by default).
     pub profile: ProfileConfig,
+    /// Not in the paper: boxes seen end-on completed to a car's size (`[detect.complete]`, off by default; see
+    /// [`CompleteConfig`]).
+    pub complete: CompleteConfig,
     /// Not in the paper; 0 (keep all) by default. Detections whose calibrated confidence
     /// ([`crate::Detection::confidence`]) is below this are dropped, and counted in `DetectStats::unconfident`.
     /// In [0, 1]. `velofcn calibrate` prints the value that maximises F1 on its simulated tuning frames.
@@ -145,6 +149,7 @@ impl Default for DetectConfig {
             rank: RankConfig::default(),
             confidence: ConfidenceConfig::default(),
             profile: ProfileConfig::default(),
+            complete: CompleteConfig::default(),
             min_confidence: 0.0,
         }
     }
@@ -156,8 +161,8 @@ impl DetectConfig {
     /// point fit with `min_span` 0.6, `trim` 0.01 and up to 4 passes (each pick fitted before its removal too, and
     /// a fit the size gate drops tried again a quarter-turn round), the size gate and the purity ranking with
     /// overlaps scored down to 0.3, the shipped confidence table ([`ConfidenceConfig::pipeline`]) and its F1-best
-    /// gate (`min_confidence`), and the profile cue at weight 2 ([`ProfileConfig`]). Not in the paper; training's
-    /// validation runs it.
+    /// gate (`min_confidence`), the profile cue at weight 2 ([`ProfileConfig`]), and boxes seen end-on completed
+    /// to 3.8 x 1.58 m ([`CompleteConfig`]). Not in the paper; training's validation runs it.
     pub fn pipeline() -> Self {
         Self {
             delta: 4.0,
@@ -192,7 +197,11 @@ impl DetectConfig {
                 weight: 2.0,
                 ..ProfileConfig::default()
             },
-            min_confidence: 0.1895,
+            complete: CompleteConfig {
+                length: 3.8,
+                width: 1.58,
+            },
+            min_confidence: 0.2208,
             ..Self::default()
         }
     }
@@ -250,6 +259,7 @@ impl DetectConfig {
         self.confidence.validate()?;
         self.rank.validate()?;
         self.profile.validate()?;
+        self.complete.validate()?;
         self.fit.validate()
     }
 }

@@ -102,7 +102,9 @@ impl Detector {
     /// With the front/rear planes (not in the paper), each detection's heading is then resolved last: the mean of
     /// its support's flip probabilities picks the canonical heading of the final box or its half-turn, and gives
     /// [`Detection::heading_confidence`]. Without them the heading is the corners' (up to a half-turn) and the
-    /// confidence 0.5. Last, each score is mapped to [`Detection::confidence`] by the `confidence` table.
+    /// confidence 0.5. With `complete` (not in the paper), boxes seen end-on are then completed to a car's size
+    /// ([`crate::CompleteConfig`]). Last, each score is mapped to [`Detection::confidence`] by the `confidence`
+    /// table.
     ///
     /// Returns an error only when the objectness or box buffer's length does not match the point map's shape.
     pub fn detect(
@@ -187,6 +189,13 @@ impl Detector {
             self.detections
                 .iter_mut()
                 .for_each(|d| d.heading_confidence = 0.5);
+        }
+        // Last among the box changes: it changes no score and no order.
+        if self.config.complete.enabled() {
+            let complete = &self.config.complete;
+            self.detections
+                .iter_mut()
+                .for_each(|d| complete.complete(&mut d.bbox));
         }
         self.calibrate();
         let gate = self.config.min_confidence;

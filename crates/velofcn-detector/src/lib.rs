@@ -18,7 +18,9 @@
 //!    Then, optionally (`[detect.rank]`), detections are rescored by the purity of their box and overlapping
 //!    ones dropped ([`RankConfig`]). Last, each score is mapped to a calibrated confidence in [0, 1]
 //!    (`[detect.confidence]`, [`ConfidenceConfig`]). The front/rear head's vote picks each heading, helped by the
-//!    shape of the car's near end (`[detect.profile]`, [`ProfileConfig`]).
+//!    shape of the car's near end (`[detect.profile]`, [`ProfileConfig`]). Optionally (`[detect.complete]`,
+//!    [`CompleteConfig`]), a box shorter or narrower than a car on an axis the sensor sees end-on grows to a car's
+//!    size at its hidden face.
 //! 4. **Tracking.** [`Tracker`] follows AB3DMOT: a constant-velocity Kalman filter on
 //!    `(x, y, z, yaw, l, w, h)` with velocities, Hungarian assignment (pathfinding's `kuhn_munkres`) on BEV IoU
 //!    or centre distance with a gate, birth after `min_hits`, death after `max_age`, stable ids.
@@ -38,6 +40,7 @@
 //! ```
 #![warn(missing_docs)]
 
+mod complete;
 mod confidence;
 mod config;
 mod detector;
@@ -52,6 +55,7 @@ mod score_order;
 mod tracker;
 mod types;
 
+pub use complete::CompleteConfig;
 pub use confidence::{ConfidenceConfig, F1Gate, MAX_KNOTS, TableError, f1_gate};
 pub use config::{DetectConfig, Refine, SizeGate};
 pub use detector::Detector;

@@ -65,6 +65,49 @@ fn purity_ranking_keeps_the_perfect_network_on_the_cars() {
     );
 }
 
+/// Completing boxes seen end-on (`[detect.complete]`, the pipeline's) runs after the ranking: on the perfect
+/// network's simulated frames, with the pipeline's stage, the detections and their scores are the same with and
+/// without it, in the same order; only boxes smaller than a car change, and only by growing.
+#[test]
+fn completion_changes_boxes_but_no_score_or_order() {
+    let proj = default_projector();
+    let mut sim = Simulator::new(SimConfig::default(), 2024).unwrap();
+    let with_cfg = DetectConfig {
+        min_confidence: 0.0,
+        ..DetectConfig::pipeline()
+    };
+    assert!(with_cfg.complete.enabled());
+    let mut with = Detector::new(with_cfg).unwrap();
+    let mut without = Detector::new(DetectConfig {
+        complete: Default::default(),
+        ..with_cfg
+    })
+    .unwrap();
+    let (mut total, mut grown) = (0, 0);
+    for i in 0..4 {
+        let f = sim.frame(i);
+        let (cars, _, ignored) = split(&f);
+        let m = perfect_maps(&proj, &f.points, &cars, &ignored);
+        let a = with.detect(m.map.view(), &m.objectness, &m.boxes).unwrap();
+        let b = without
+            .detect(m.map.view(), &m.objectness, &m.boxes)
+            .unwrap();
+        assert_eq!(a.len(), b.len(), "frame {i}");
+        for (x, y) in a.iter().zip(b) {
+            assert_eq!((x.score, x.confidence), (y.score, y.confidence));
+            assert!(x.bbox.length >= y.bbox.length && x.bbox.width >= y.bbox.width);
+            assert_eq!(x.bbox.yaw, y.bbox.yaw);
+            if x.bbox != y.bbox {
+                grown += 1;
+                assert!(y.bbox.length < 3.8 || y.bbox.width < 1.58, "{:?}", y.bbox);
+            }
+            total += 1;
+        }
+    }
+    println!("completion: {grown} of {total} boxes grown");
+    assert!(total >= 8, "too few detections: {total}");
+}
+
 /// Every car with >= 5 points found once, at a mean BEV IoU >= `mean_iou`; those with at least the point fit's
 /// `min_points` at BEV IoU >= `min_iou`.
 fn perfect_network_on_simulated_frames(config: DetectConfig, min_iou: f64, mean_iou: f64) {
