@@ -113,21 +113,21 @@ pub enum TableError {
 }
 
 /// The shipped table (`config/pipeline.toml`'s `[detect.confidence]`, for [`crate::DetectConfig::pipeline`]): fitted
-/// by `velofcn calibrate --seed 11 --frames 300` (the tuning frames; 5826 detections of the shipped model with its
-/// int8 layers, 27% of them true cars at BEV IoU 0.7), for that `[detect]` and `models/velofcn-sim.safetensors`.
+/// by `velofcn calibrate --seed 11 --frames 300` (the tuning frames; 5747 detections of the shipped model with its
+/// int8 layers, 28% of them true cars at BEV IoU 0.7), for that `[detect]` and `models/velofcn-sim.safetensors`.
 const PIPELINE_KNOTS: [(f64, f64); 12] = [
-    (0.00967, 0.005133),
-    (0.1848, 0.00924),
-    (0.4377, 0.01335),
-    (0.686, 0.01745),
-    (0.9559, 0.02361),
-    (1.2873, 0.03799),
-    (1.996, 0.0729),
-    (3.7289, 0.1735),
-    (7.6279, 0.4055),
-    (17.4891, 0.6807),
-    (46.6759, 0.886),
-    (121.042, 0.974),
+    (0.009771, 0.005208),
+    (0.1901, 0.009375),
+    (0.4504, 0.01354),
+    (0.6963, 0.01767),
+    (0.969, 0.02366),
+    (1.3073, 0.03438),
+    (2.0411, 0.07604),
+    (3.8343, 0.1802),
+    (7.8268, 0.4177),
+    (18.0948, 0.699),
+    (47.8504, 0.8927),
+    (122.1244, 0.9735),
 ];
 
 impl ConfidenceConfig {

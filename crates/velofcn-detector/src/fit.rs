@@ -83,8 +83,8 @@ pub struct PointFitConfig {
     /// `DetectStats::implausible`) without the refit, which from the same box would give the same fit. The fit
     /// stage then refits the other detections from their boxes.
     pub before_removal: bool,
-    /// Whether a fit that the size gate would drop is tried once more from the box turned a quarter-turn (same
-    /// length and width). In a row of parked cars the network's box often lies across the car, its length along
+    /// Whether a fit that the size gate would drop for being wider than a car is tried once more from the box
+    /// turned a quarter-turn (same length and width). In a row of parked cars the network's box often lies across the car, its length along
     /// the row; the heading search (at most 45 degrees either way) cannot turn it, so the fit grows the width
     /// to the car's length and the gate drops a car it had found. Only with `size_gate.enabled`.
     pub quarter_turn: bool,
@@ -192,9 +192,27 @@ impl PointFitter {
 
     /// The box refitted to the indexed points, or `None` when the first pass gathered fewer than `min_points`
     /// (or the gap cut left none of them).
+    #[cfg(test)]
     pub(crate) fn fit(&mut self, cfg: &PointFitConfig, b: &Box3) -> Option<Box3> {
+        self.fit_within(cfg, b, f64::INFINITY, f64::INFINITY)
+    }
+
+    /// [`PointFitter::fit`], stopping early once the box is longer than `max_length` or wider than `max_width`.
+    /// A pass never shrinks a box (each size is at least the last pass's), so the passes left could not bring it
+    /// back: whether the result is within the bounds is the same as with every pass, and a result within them is
+    /// the same box.
+    fn fit_within(
+        &mut self,
+        cfg: &PointFitConfig,
+        b: &Box3,
+        max_length: f64,
+        max_width: f64,
+    ) -> Option<Box3> {
         let mut fitted = self.fit_once(cfg, b)?;
         for _ in 1..cfg.passes {
+            if fitted.length > max_length || fitted.width > max_width {
+                break;
+            }
             match self.fit_once(cfg, &fitted) {
                 Some(f) => {
                     let settled = same_box(&f, &fitted);
@@ -210,25 +228,32 @@ impl PointFitter {
     }
 
     /// [`PointFitter::fit`] checked against the size gate: `Some(Ok(box))` when the gate admits the fit,
-    /// `Some(Err(box))` when it does not (the first fit), `None` with too few points. With `cfg.quarter_turn`, a fit
-    /// the gate drops is tried again from `b` turned by 90 degrees, and that fit is used when the gate admits it.
-    /// [`PointFitter::span`] is then the last fit's.
+    /// `Some(Err(box))` when it does not (the first fit, whose passes stop once it is too long or too wide),
+    /// `None` with too few points. With `cfg.quarter_turn`, a fit
+    /// the gate drops for its width (wider than a car: the box may lie across its car) is tried again from `b`
+    /// turned by 90 degrees, and that fit is used when the gate admits it. [`PointFitter::span`] is then the last
+    /// fit's.
     pub(crate) fn fit_gated(
         &mut self,
         cfg: &PointFitConfig,
         gate: &SizeGate,
         b: &Box3,
     ) -> Option<std::result::Result<Box3, Box3>> {
-        let first = self.fit(cfg, b)?;
+        let (max_length, max_width) = if gate.enabled {
+            (gate.max_length, gate.max_width)
+        } else {
+            (f64::INFINITY, f64::INFINITY)
+        };
+        let first = self.fit_within(cfg, b, max_length, max_width)?;
         if gate.admits(first.length, first.width) {
             return Some(Ok(first));
         }
-        if cfg.quarter_turn {
+        if cfg.quarter_turn && first.width > gate.max_width {
             let turned = Box3 {
                 yaw: wrap_angle(b.yaw + std::f64::consts::FRAC_PI_2),
                 ..*b
             };
-            if let Some(f) = self.fit(cfg, &turned)
+            if let Some(f) = self.fit_within(cfg, &turned, max_length, max_width)
                 && gate.admits(f.length, f.width)
             {
                 return Some(Ok(f));

@@ -347,6 +347,43 @@ fn the_quarter_turn_acts_only_on_fits_the_gate_drops() {
     assert_eq!(empty.fit_gated(&turning, &gate, &bus), None);
 }
 
+/// Stopping the passes once a box is too long or too wide gives the verdict of every pass, and within the bounds
+/// the same box: on network-like boxes around random cars, with bounds that some fits cross.
+#[test]
+fn stopping_at_the_bounds_keeps_the_verdict_and_the_box() {
+    let mut rng = ChaCha8Rng::seed_from_u64(23);
+    let cfg = PointFitConfig {
+        passes: 4,
+        ..fitting()
+    };
+    let (mut inside, mut outside) = (0, 0);
+    for _ in 0..40 {
+        let truth = random_car(&mut rng);
+        let mut guess = truth;
+        guess.yaw += rng.random_range(-0.3..0.3);
+        guess.center.x += rng.random_range(-0.5..0.5);
+        guess.length -= rng.random_range(0.0..0.6);
+        let mut f = fitter_over(&scan_of(&truth, &mut rng));
+        let (max_length, max_width) = (rng.random_range(3.8..4.6), rng.random_range(1.6..1.9));
+        let all = f.fit(&cfg, &guess).unwrap();
+        let early = f.fit_within(&cfg, &guess, max_length, max_width).unwrap();
+        if all.length <= max_length && all.width <= max_width {
+            assert_eq!(early, all);
+            inside += 1;
+        } else {
+            assert!(
+                early.length > max_length || early.width > max_width,
+                "{early:?}"
+            );
+            outside += 1;
+        }
+    }
+    assert!(
+        inside >= 5 && outside >= 5,
+        "{inside} within, {outside} beyond"
+    );
+}
+
 #[test]
 fn bad_settings_are_named() {
     assert!(PointFitConfig::default().validate().is_ok());
