@@ -270,13 +270,8 @@ fn a_cut_car_is_not_pulled_onto_the_cut() {
     assert!(pulled.center.x - truth.center.x > 0.5, "{pulled:?}");
 }
 
-/// A network box lying across its car (turned 90 degrees, a car's length and width) fits into a box as long as
-/// the car both ways, which the size gate drops: the L-shape cost cannot tell the two axes apart. With
-/// `quarter_turn` the fit from the box turned back is used: it fits the car (BEV IoU >= 0.85, heading within
-/// 1.5 degrees up to a half-turn), on cars seen from any side at 8-40 m (at least 25 of 30 show two faces).
-#[test]
-fn a_box_across_its_car_is_turned_when_the_gate_drops_its_fit() {
-    let mut rng = ChaCha8Rng::seed_from_u64(21);
+/// The size gate on (its default bounds), and the fit with `quarter_turn`.
+fn gate_and_turning() -> (SizeGate, PointFitConfig) {
     let gate = SizeGate {
         enabled: true,
         ..SizeGate::default()
@@ -285,6 +280,17 @@ fn a_box_across_its_car_is_turned_when_the_gate_drops_its_fit() {
         quarter_turn: true,
         ..fitting()
     };
+    (gate, turning)
+}
+
+/// A network box lying across its car (turned 90 degrees, a car's length and width) fits into a box as long as
+/// the car both ways, which the size gate drops: the L-shape cost cannot tell the two axes apart. With
+/// `quarter_turn` the fit from the box turned back is used: it fits the car (BEV IoU >= 0.85, heading within
+/// 1.5 degrees up to a half-turn), on cars seen from any side at 8-40 m (at least 25 of 30 show two faces).
+#[test]
+fn a_box_across_its_car_is_turned_when_the_gate_drops_its_fit() {
+    let mut rng = ChaCha8Rng::seed_from_u64(21);
+    let (gate, turning) = gate_and_turning();
     let mut turned = 0;
     for trial in 0..30 {
         let truth = random_car(&mut rng);
@@ -319,14 +325,7 @@ fn a_box_across_its_car_is_turned_when_the_gate_drops_its_fit() {
 #[test]
 fn the_quarter_turn_acts_only_on_fits_the_gate_drops() {
     let mut rng = ChaCha8Rng::seed_from_u64(22);
-    let gate = SizeGate {
-        enabled: true,
-        ..SizeGate::default()
-    };
-    let turning = PointFitConfig {
-        quarter_turn: true,
-        ..fitting()
-    };
+    let (gate, turning) = gate_and_turning();
     let truth = random_car(&mut rng);
     let mut f = fitter_over(&scan_of(&truth, &mut rng));
     let plain = f.fit(&fitting(), &truth).unwrap();
