@@ -159,7 +159,7 @@ impl DetectConfig {
     /// The pipeline's detection stage, as `config/pipeline.toml`'s `[detect]` sets it (a test checks the two
     /// agree): the paper's NMS with delta 4 m and mean-of-neighbours boxes plus the centre suppression (3 m), the
     /// point fit with `min_span` 0.6, `trim` 0.01 and up to 4 passes (each pick fitted before its removal too, and
-    /// a fit the size gate drops tried again a quarter-turn round), the size gate and the purity ranking with
+    /// a fit too wide for the size gate tried again a quarter-turn round), the size gate and the purity ranking with
     /// overlaps scored down to 0.3, the shipped confidence table ([`ConfidenceConfig::pipeline`]) and its F1-best
     /// gate (`min_confidence`), the profile cue at weight 2 ([`ProfileConfig`]), and boxes seen end-on completed
     /// to 3.8 x 1.58 m ([`CompleteConfig`]). Not in the paper; training's validation runs it.

@@ -84,9 +84,10 @@ pub struct PointFitConfig {
     /// stage then refits the other detections from their boxes.
     pub before_removal: bool,
     /// Whether a fit that the size gate would drop for being wider than a car is tried once more from the box
-    /// turned a quarter-turn (same length and width). In a row of parked cars the network's box often lies across the car, its length along
-    /// the row; the heading search (at most 45 degrees either way) cannot turn it, so the fit grows the width
-    /// to the car's length and the gate drops a car it had found. Only with `size_gate.enabled`.
+    /// turned a quarter-turn (same length and width). In a row of parked cars the network's box often lies across
+    /// the car, its length along the row; the heading search (at most 45 degrees either way) cannot turn it, so
+    /// the fit grows the width to the car's length and the gate drops a car it had found. Only with
+    /// `size_gate.enabled`.
     pub quarter_turn: bool,
 }
 
@@ -185,22 +186,22 @@ impl PointFitter {
         self.vehicle.push(vehicle);
     }
 
-    /// Indexes the points pushed since [`PointFitter::clear`]; call once before [`PointFitter::fit`].
+    /// Indexes the points pushed since [`PointFitter::clear`]; call once before [`PointFitter::fit_gated`].
     pub(crate) fn index(&mut self) {
         self.grid.build(self.points.iter().map(|p| (p.x, p.y)));
     }
 
-    /// The box refitted to the indexed points, or `None` when the first pass gathered fewer than `min_points`
-    /// (or the gap cut left none of them).
+    /// [`PointFitter::fit_within`] with no bounds: every pass runs (the tests' reference).
     #[cfg(test)]
     pub(crate) fn fit(&mut self, cfg: &PointFitConfig, b: &Box3) -> Option<Box3> {
         self.fit_within(cfg, b, f64::INFINITY, f64::INFINITY)
     }
 
-    /// [`PointFitter::fit`], stopping early once the box is longer than `max_length` or wider than `max_width`.
-    /// A pass never shrinks a box (each size is at least the last pass's), so the passes left could not bring it
-    /// back: whether the result is within the bounds is the same as with every pass, and a result within them is
-    /// the same box.
+    /// The box refitted to the indexed points, or `None` when the first pass gathered fewer than `min_points`
+    /// (or the gap cut left none of them). The passes stop early once the box is longer than `max_length` or
+    /// wider than `max_width`: a pass never shrinks a box (each size is at least the last pass's), so the passes
+    /// left could not bring it back. Whether the result is within the bounds is the same as with every pass, and
+    /// a result within them is the same box.
     fn fit_within(
         &mut self,
         cfg: &PointFitConfig,
@@ -227,12 +228,11 @@ impl PointFitter {
         Some(fitted)
     }
 
-    /// [`PointFitter::fit`] checked against the size gate: `Some(Ok(box))` when the gate admits the fit,
-    /// `Some(Err(box))` when it does not (the first fit, whose passes stop once it is too long or too wide),
-    /// `None` with too few points. With `cfg.quarter_turn`, a fit
-    /// the gate drops for its width (wider than a car: the box may lie across its car) is tried again from `b`
-    /// turned by 90 degrees, and that fit is used when the gate admits it. [`PointFitter::span`] is then the last
-    /// fit's.
+    /// The fit of `b` checked against the size gate (its passes bounded by the gate's maxima,
+    /// [`PointFitter::fit_within`]): `Some(Ok(box))` when the gate admits the fit, `Some(Err(box))` when it does
+    /// not (the first fit), `None` with too few points. With `cfg.quarter_turn`, a fit the gate drops for its
+    /// width (wider than a car: the box may lie across its car) is tried again from `b` turned by 90 degrees, and
+    /// that fit is used when the gate admits it. [`PointFitter::span`] is then the last fit's.
     pub(crate) fn fit_gated(
         &mut self,
         cfg: &PointFitConfig,

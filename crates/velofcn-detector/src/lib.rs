@@ -14,7 +14,8 @@
 //!    sensor-facing faces are refitted to the scan's points inside it ([`PointFitConfig`]); with
 //!    `before_removal` each NMS pick is fitted before it removes the candidates inside it.
 //!    Then, optionally (`[detect.size_gate]`), boxes without a car's length and width are dropped ([`SizeGate`]);
-//!    with `quarter_turn` a fit the gate would drop is first tried again from its box turned by 90 degrees.
+//!    with `quarter_turn` a fit the gate would drop for its width is first tried again from its box turned by
+//!    90 degrees.
 //!    Then, optionally (`[detect.rank]`), detections are rescored by the purity of their box and overlapping
 //!    ones dropped ([`RankConfig`]). Last, each score is mapped to a calibrated confidence in [0, 1]
 //!    (`[detect.confidence]`, [`ConfidenceConfig`]). The front/rear head's vote picks each heading, helped by the
