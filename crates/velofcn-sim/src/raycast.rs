@@ -108,6 +108,8 @@ struct Best {
     owner: u32,
     geo_t: f64,
     geo_owner: u32,
+    /// False when the pulse ended at `t` without a return (lost inside a cabin).
+    returns: bool,
 }
 
 const EMPTY: Best = Best {
@@ -118,6 +120,7 @@ const EMPTY: Best = Best {
     owner: NO_OWNER,
     geo_t: f64::INFINITY,
     geo_owner: NO_OWNER,
+    returns: true,
 };
 
 /// Reusable ray caster for one sensor configuration.
@@ -469,32 +472,39 @@ impl Caster {
         if h.t_in >= b.t && h.t_in >= b.geo_t {
             return;
         }
-        let glass = |p: f32, rng: &mut ChaCha8Rng| {
+        // A glass roll: a return from the glass with probability `p`. Else a pane goes through, and a cabin's
+        // glass lets the pulse in to its seats, headrests and trim: dark, behind two passes of glass, they return
+        // under the detection threshold, so the pulse ends there unseen (real scans show a car's windows as holes,
+        // not as the scene behind the car).
+        let glass = |p: f32, cabin: bool, rng: &mut ChaCha8Rng| {
             if rng.random::<f32>() < p {
-                h.t_in
+                (h.t_in, true)
+            } else if cabin {
+                (h.t_in, false)
             } else {
-                f64::INFINITY
+                (f64::INFINITY, true)
             }
         };
-        // (range of the return or infinity when the pulse goes through, reflectance, spread, first surface).
-        let (t, rho, spread, geo) = match m.surface {
-            Surface::Solid => (h.t_in, m.reflectance, m.spread, h.t_in),
-            Surface::Glass { p } => (glass(p, rng), GLASS_RHO, 0.04, h.t_in),
+        // (range of the return or infinity when the pulse goes through, whether it returns, reflectance, spread,
+        // first surface).
+        let ((t, returns), rho, spread, geo) = match m.surface {
+            Surface::Solid => ((h.t_in, true), m.reflectance, m.spread, h.t_in),
+            Surface::Glass { p } => (glass(p, false, rng), GLASS_RHO, 0.04, h.t_in),
             Surface::Cabin {
                 glass_half,
                 glass_p,
             } => {
                 if h.cap || (!h.end && h.along.abs() > glass_half as f64) {
-                    (h.t_in, m.reflectance, m.spread, h.t_in)
+                    ((h.t_in, true), m.reflectance, m.spread, h.t_in)
                 } else {
-                    (glass(glass_p, rng), GLASS_RHO, 0.04, h.t_in)
+                    (glass(glass_p, true, rng), GLASS_RHO, 0.04, h.t_in)
                 }
             }
             Surface::Foliage { mean_free_path } => {
                 let depth = -(1.0 - rng.random::<f64>()).ln() * mean_free_path as f64;
                 let t = h.t_in + depth;
                 let t = if t < h.t_out { t } else { f64::INFINITY };
-                (t, m.reflectance, m.spread, t)
+                ((t, true), m.reflectance, m.spread, t)
             }
         };
         if geo < b.geo_t {
@@ -507,6 +517,7 @@ impl Caster {
             b.rho = rho;
             b.spread = spread;
             b.owner = owner;
+            b.returns = returns;
         }
     }
 
@@ -533,7 +544,7 @@ impl Caster {
             if b.geo_owner != NO_OWNER {
                 self.stats[b.geo_owner as usize].visible += 1;
             }
-            if !b.t.is_finite() || rng.random::<f64>() < cfg.dropout {
+            if !b.t.is_finite() || !b.returns || rng.random::<f64>() < cfg.dropout {
                 continue;
             }
             let range = b.t + cfg.range_noise_sd * rng.sample::<f64, _>(StandardNormal);

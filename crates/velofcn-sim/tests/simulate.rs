@@ -265,6 +265,41 @@ fn occlusion_comes_from_the_ray_casting() {
 }
 
 #[test]
+fn a_car_s_windows_are_holes_not_a_view_of_what_is_behind_it() {
+    // A car at 12 m with a van parked 10 m behind it on the same bearing: no pulse reaches the van through the
+    // car's windows (the glass returns a few, the cabin loses the rest), while the van shows above the car.
+    let cfg = SimConfig::default();
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let (car, van) = (objects::car(&mut rng), objects::van(&mut rng));
+    let world = flat_world(vec![actor(car, 12.0, 0.0, 1), actor(van, 22.0, 0.0, 2)]);
+    let mut scene = Scene {
+        ground: world.ground,
+        prims: Vec::new(),
+        objects: Vec::new(),
+    };
+    world.scene_at(0.0, &mut scene);
+    let mut caster = Caster::new(&cfg.sensor);
+    let mut points = Vec::new();
+    caster.cast(&scene, &mut rng, &mut points);
+    let (c, v) = (scene.objects[0].bbox, scene.objects[1].bbox);
+    let on_van: Vec<Vector3<f64>> = points
+        .iter()
+        .map(|p| Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64))
+        .filter(|q| v.contains(q, 0.05) && (q.y / q.x).abs() < 0.6 * v.width / 2.0 / v.center.x)
+        .collect();
+    // Where each van point's ray crossed the car's centre plane, as a fraction of the car's height.
+    let crossing =
+        |q: &Vector3<f64>| (q.z * c.center.x / q.x - (c.center.z - c.height / 2.0)) / c.height;
+    let through_windows = on_van
+        .iter()
+        .filter(|q| (0.72..0.86).contains(&crossing(q)))
+        .count();
+    let above_roof = on_van.iter().filter(|q| crossing(q) > 1.1).count();
+    assert_eq!(through_windows, 0, "{} van points", on_van.len());
+    assert!(above_roof > 20, "{above_roof} van points above the car");
+}
+
+#[test]
 fn sequences_move_cars_at_10_hz_with_stable_track_ids() {
     let sim = Simulator::new(SimConfig::default(), 9).unwrap();
     let dir = tmp("seq");
