@@ -5,8 +5,8 @@
 //! buildings and walls), then casts the 64 lasers of an HDL-64E at the 10 Hz azimuth step from 1.73 m above the
 //! ground ([`raycast`]). Occlusion is the ray casting's own: each ray keeps its nearest hit. Returns get range
 //! noise, random dropout and a signal model (reflectance, incidence and range) that loses dark, grazing or far
-//! surfaces; foliage lets most pulses through, and a car's glass returns few and loses the rest in the cabin (its
-//! windows are holes, as in real scans).
+//! surfaces; foliage lets most pulses through, and a car's glass returns few, its seats some of the rest, and its
+//! cabin loses the others (its windows are mostly holes, as in real scans).
 //!
 //! Ground truth is written the KITTI way ([`labels`]): only objects in the left camera's image get a line, with
 //! truncation, occlusion (from the fraction of the object's rays that see it first) and the clipped 2D box;

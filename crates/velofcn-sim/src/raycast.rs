@@ -38,6 +38,10 @@ const SECTORS: usize = 360;
 const ZERO_INTENSITY_SIGNAL: f64 = 9.0;
 /// Reflectance of the few returns that glass gives.
 const GLASS_RHO: f32 = 0.08;
+/// Of the pulses a car's glass lets into the cabin, the share that the seats and headrests return.
+const INTERIOR_P: f32 = 0.3;
+/// Their reflectance: dark trim behind two passes of glass.
+const INTERIOR_RHO: f32 = 0.05;
 /// No return closer than this (the sensor's own housing and the roof of the car under it).
 const MIN_RANGE: f64 = 0.9;
 
@@ -472,39 +476,45 @@ impl Caster {
         if h.t_in >= b.t && h.t_in >= b.geo_t {
             return;
         }
-        // A glass roll: a return from the glass with probability `p`. Else a pane goes through, and a cabin's
-        // glass lets the pulse in to its seats, headrests and trim: dark, behind two passes of glass, they return
-        // under the detection threshold, so the pulse ends there unseen (real scans show a car's windows as holes,
-        // not as the scene behind the car).
+        // A glass roll: a return from the glass with probability `p`. Else a pane lets the pulse through, and a
+        // cabin's glass lets it in: with probability INTERIOR_P it returns from the seats and headrests, somewhere
+        // in the middle of the cabin (dark, behind two passes of glass: the signal model loses it far away);
+        // otherwise it ends there unseen. Real scans show a car's windows as holes, not as the scene behind it.
         let glass = |p: f32, cabin: bool, rng: &mut ChaCha8Rng| {
-            if rng.random::<f32>() < p {
-                (h.t_in, true)
-            } else if cabin {
-                (h.t_in, false)
+            let u = rng.random::<f32>();
+            let interior = (1.0 - p) * INTERIOR_P;
+            if u < p {
+                (h.t_in, true, GLASS_RHO)
+            } else if !cabin {
+                (f64::INFINITY, true, GLASS_RHO)
+            } else if u < p + interior {
+                // (u - p) / interior is uniform in [0, 1): where along the cabin the seat is.
+                let at = 0.2 + 0.6 * f64::from((u - p) / interior);
+                (h.t_in + at * (h.t_out - h.t_in), true, INTERIOR_RHO)
             } else {
-                (f64::INFINITY, true)
+                (h.t_in, false, GLASS_RHO)
             }
         };
         // (range of the return or infinity when the pulse goes through, whether it returns, reflectance, spread,
         // first surface).
-        let ((t, returns), rho, spread, geo) = match m.surface {
-            Surface::Solid => ((h.t_in, true), m.reflectance, m.spread, h.t_in),
-            Surface::Glass { p } => (glass(p, false, rng), GLASS_RHO, 0.04, h.t_in),
+        let ((t, returns, rho), spread, geo) = match m.surface {
+            Surface::Solid => ((h.t_in, true, m.reflectance), m.spread, h.t_in),
+            Surface::Glass { p } => (glass(p, false, rng), 0.04, h.t_in),
             Surface::Cabin {
                 glass_half,
                 glass_p,
             } => {
                 if h.cap || (!h.end && h.along.abs() > glass_half as f64) {
-                    ((h.t_in, true), m.reflectance, m.spread, h.t_in)
+                    ((h.t_in, true, m.reflectance), m.spread, h.t_in)
                 } else {
-                    (glass(glass_p, true, rng), GLASS_RHO, 0.04, h.t_in)
+                    (glass(glass_p, true, rng), 0.04, h.t_in)
                 }
             }
             Surface::Foliage { mean_free_path } => {
                 let depth = -(1.0 - rng.random::<f64>()).ln() * mean_free_path as f64;
                 let t = h.t_in + depth;
                 let t = if t < h.t_out { t } else { f64::INFINITY };
-                ((t, true), m.reflectance, m.spread, t)
+                ((t, true, m.reflectance), m.spread, t)
             }
         };
         if geo < b.geo_t {

@@ -18,8 +18,8 @@ pub enum Surface {
     },
     /// A car's greenhouse (a prism): metal roof and pillars; glass (a return with probability `glass_p`) on the
     /// end faces (windscreen, rear window) and on the side walls where the entry point is within `glass_half`
-    /// metres of the centre along the prism's length. A pulse the glass does not return is lost inside the cabin:
-    /// no return, and nothing beyond the car is seen through it.
+    /// metres of the centre along the prism's length. A pulse the glass does not return enters the cabin: the seats
+    /// return some (the ray caster's `INTERIOR_P`), the others are lost, and nothing beyond the car is seen.
     Cabin {
         /// Half length of the glazed part, metres.
         glass_half: f32,

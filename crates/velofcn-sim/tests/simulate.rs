@@ -265,13 +265,19 @@ fn occlusion_comes_from_the_ray_casting() {
 }
 
 #[test]
-fn a_car_s_windows_are_holes_not_a_view_of_what_is_behind_it() {
+fn a_car_s_windows_show_its_cabin_not_what_is_behind_it() {
     // A car at 12 m with a van parked 10 m behind it on the same bearing: no pulse reaches the van through the
-    // car's windows (the glass returns a few, the cabin loses the rest), while the van shows above the car.
+    // car's windows (the glass returns a few, the seats some, and the cabin loses the rest), while the van shows
+    // above the car.
     let cfg = SimConfig::default();
     let mut rng = ChaCha8Rng::seed_from_u64(5);
     let (car, van) = (objects::car(&mut rng), objects::van(&mut rng));
-    let world = flat_world(vec![actor(car, 12.0, 0.0, 1), actor(van, 22.0, 0.0, 2)]);
+    let broadside = objects::car(&mut rng);
+    let world = flat_world(vec![
+        actor(car, 12.0, 0.0, 1),
+        actor(van, 22.0, 0.0, 2),
+        actor(broadside, 0.0, -8.0, 3),
+    ]);
     let mut scene = Scene {
         ground: world.ground,
         prims: Vec::new(),
@@ -282,9 +288,12 @@ fn a_car_s_windows_are_holes_not_a_view_of_what_is_behind_it() {
     let mut points = Vec::new();
     caster.cast(&scene, &mut rng, &mut points);
     let (c, v) = (scene.objects[0].bbox, scene.objects[1].bbox);
-    let on_van: Vec<Vector3<f64>> = points
+    let points: Vec<Vector3<f64>> = points
         .iter()
         .map(|p| Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64))
+        .collect();
+    let on_van: Vec<&Vector3<f64>> = points
+        .iter()
         .filter(|q| v.contains(q, 0.05) && (q.y / q.x).abs() < 0.6 * v.width / 2.0 / v.center.x)
         .collect();
     // Where each van point's ray crossed the car's centre plane, as a fraction of the car's height.
@@ -297,6 +306,25 @@ fn a_car_s_windows_are_holes_not_a_view_of_what_is_behind_it() {
     let above_roof = on_van.iter().filter(|q| crossing(q) > 1.1).count();
     assert_eq!(through_windows, 0, "{} van points", on_van.len());
     assert!(above_roof > 20, "{above_roof} van points above the car");
+    // A car broadside at 8 m: its side windows return from the glass (at the side wall) and from the seats (well
+    // inside the cabin).
+    let side = scene.objects[2].bbox;
+    let near = side.center.y + side.width / 2.0;
+    let (glass, seats) = points
+        .iter()
+        .filter(|q| {
+            let f = (q.z - (side.center.z - side.height / 2.0)) / side.height;
+            (q.x - side.center.x).abs() < 0.5 && (0.72..0.86).contains(&f)
+        })
+        .fold((0, 0), |(g, s), q| match near - q.y {
+            d if (0.0..0.2).contains(&d) => (g + 1, s),
+            d if (0.2..side.width).contains(&d) => (g, s + 1),
+            _ => (g, s),
+        });
+    assert!(
+        glass > 0 && seats > 0,
+        "{glass} points on the glass, {seats} on the seats"
+    );
 }
 
 #[test]
