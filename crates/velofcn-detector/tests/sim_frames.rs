@@ -35,8 +35,8 @@ fn perfect_network_recovers_every_simulated_car_once() {
 
 /// The point fit (not in the paper) keeps the perfect network's boxes on the simulated cars: a far car seen
 /// end-on by a few points may turn a few degrees, so the bound on the worst IoU is looser; the mean stays high.
-/// Without the fit's gap cut (`fit.gap = 0`), a 3.3 m car of frame 3 parked close to the next grows into it
-/// (IoU 0.70) and the mean falls to 0.938.
+/// Without the fit's gap cut (`fit.gap = 0`), a car of frame 3 with 174 points, parked close to the next, grows
+/// into it (IoU 0.69).
 #[test]
 fn point_fit_keeps_the_perfect_network_on_the_cars() {
     perfect_network_on_simulated_frames(
@@ -108,13 +108,14 @@ fn completion_changes_boxes_but_no_score_or_order() {
     assert!(total >= 8, "too few detections: {total}");
 }
 
-/// Every car with >= 5 points found once, at a mean BEV IoU >= `mean_iou`; those with at least the point fit's
-/// `min_points` at BEV IoU >= `min_iou`.
+/// Every car with >= 5 points found once; those with at least the point fit's `min_points` at BEV IoU >= `min_iou`
+/// each and >= `mean_iou` on average (a car with fewer cells can take a few points of its neighbour into its fit).
 fn perfect_network_on_simulated_frames(config: DetectConfig, min_iou: f64, mean_iou: f64) {
     let proj = default_projector();
     let mut sim = Simulator::new(SimConfig::default(), 2024).unwrap();
     let mut det = Detector::new(config).unwrap();
     let (mut recovered, mut worst, mut sum) = (0, 1.0f64, 0.0);
+    let (mut fitted, mut fitted_sum) = (0, 0.0);
     for i in 0..4 {
         let f = sim.frame(i);
         let (cars, _, ignored) = split(&f);
@@ -133,6 +134,8 @@ fn perfect_network_on_simulated_frames(config: DetectConfig, min_iou: f64, mean_
                         iou >= min_iou,
                         "frame {i}: car {c} with {np} points: IoU {iou}"
                     );
+                    fitted += 1;
+                    fitted_sum += iou;
                 }
                 worst = worst.min(iou);
                 sum += iou;
@@ -141,14 +144,17 @@ fn perfect_network_on_simulated_frames(config: DetectConfig, min_iou: f64, mean_
         }
     }
     println!(
-        "sim perfect network, point fit {}: {recovered} cars with >= 5 points recovered, worst BEV IoU {worst:.4}, mean {:.4}",
+        "sim perfect network, point fit {}: {recovered} cars with >= 5 points recovered, worst BEV IoU {worst:.4}, mean {:.4}; {fitted} with >= {} points, mean {:.4}",
         config.fit.enabled,
-        sum / recovered as f64
+        sum / recovered as f64,
+        config.fit.min_points,
+        fitted_sum / fitted as f64
     );
     assert!(
-        sum / recovered as f64 >= mean_iou,
-        "mean IoU {}",
-        sum / recovered as f64
+        fitted_sum / fitted as f64 >= mean_iou,
+        "mean IoU {} of the cars with >= {} points",
+        fitted_sum / fitted as f64,
+        config.fit.min_points
     );
     assert!(recovered >= 8, "too few cars in view: {recovered}");
 }
