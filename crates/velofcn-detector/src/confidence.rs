@@ -113,21 +113,21 @@ pub enum TableError {
 }
 
 /// The shipped table (`config/pipeline.toml`'s `[detect.confidence]`, for [`crate::DetectConfig::pipeline`]): fitted
-/// by `velofcn calibrate --seed 11 --frames 300` (the tuning frames; 5747 detections of the shipped model with its
-/// int8 layers, 28% of them true cars at BEV IoU 0.7), for that `[detect]` and `models/velofcn-sim.safetensors`.
+/// by `velofcn calibrate --seed 11 --frames 300` (the tuning frames; 4805 detections of the shipped model with its
+/// int8 layers, 30% of them true cars at BEV IoU 0.7), for that `[detect]` and `models/velofcn-sim.safetensors`.
 const PIPELINE_KNOTS: [(f64, f64); 12] = [
-    (0.009771, 0.005208),
-    (0.1901, 0.009375),
-    (0.4504, 0.01354),
-    (0.6963, 0.01767),
-    (0.969, 0.02366),
-    (1.3073, 0.03438),
-    (2.0411, 0.07604),
-    (3.8343, 0.1802),
-    (7.8268, 0.4177),
-    (18.0948, 0.699),
-    (47.8504, 0.8927),
-    (122.1244, 0.9735),
+    (0.007649, 0.003731),
+    (0.2071, 0.01368),
+    (0.4602, 0.01783),
+    (0.7012, 0.01783),
+    (0.962, 0.01783),
+    (1.3896, 0.04104),
+    (2.3232, 0.0908),
+    (4.4823, 0.2301),
+    (9.4199, 0.4739),
+    (23.0643, 0.7326),
+    (56.994, 0.9291),
+    (132.2362, 0.9911),
 ];
 
 impl ConfidenceConfig {

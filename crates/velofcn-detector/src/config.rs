@@ -201,7 +201,7 @@ impl DetectConfig {
                 length: 3.8,
                 width: 1.58,
             },
-            min_confidence: 0.2195,
+            min_confidence: 0.2197,
             ..Self::default()
         }
     }
