@@ -203,27 +203,34 @@ fn actor(model: objects::Model, x: f64, y: f64, id: u64) -> Actor {
     }
 }
 
-#[test]
-fn occlusion_comes_from_the_ray_casting() {
-    let cfg = SimConfig::default();
-    let mut rng = ChaCha8Rng::seed_from_u64(3);
-    let front = objects::van(&mut rng);
-    let hidden = objects::car(&mut rng);
-    let alone = objects::car(&mut rng);
-    let world = flat_world(vec![
-        actor(front, 10.0, 0.0, 1),
-        actor(hidden, 18.0, 0.3, 2),
-        actor(alone, 15.0, -8.0, 3),
-    ]);
+/// The scene of `actors` on flat ground at time 0, cast with the default sensor (the rng carries on from the
+/// actors' making): the scene, the caster (for its per-object stats) and the points.
+fn cast_flat(actors: Vec<Actor>, rng: &mut ChaCha8Rng) -> (Scene, Caster, Vec<[f32; 4]>) {
+    let world = flat_world(actors);
     let mut scene = Scene {
         ground: world.ground,
         prims: Vec::new(),
         objects: Vec::new(),
     };
     world.scene_at(0.0, &mut scene);
-    let mut caster = Caster::new(&cfg.sensor);
+    let mut caster = Caster::new(&SimConfig::default().sensor);
     let mut points = Vec::new();
-    caster.cast(&scene, &mut rng, &mut points);
+    caster.cast(&scene, rng, &mut points);
+    (scene, caster, points)
+}
+
+#[test]
+fn occlusion_comes_from_the_ray_casting() {
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let front = objects::van(&mut rng);
+    let hidden = objects::car(&mut rng);
+    let alone = objects::car(&mut rng);
+    let actors = vec![
+        actor(front, 10.0, 0.0, 1),
+        actor(hidden, 18.0, 0.3, 2),
+        actor(alone, 15.0, -8.0, 3),
+    ];
+    let (scene, caster, points) = cast_flat(actors, &mut rng);
     let st = caster.stats();
     assert_eq!(labels::occlusion_level(&st[0]), Some(0));
     assert_eq!(labels::occlusion_level(&st[2]), Some(0));
@@ -269,24 +276,15 @@ fn a_car_s_windows_show_its_cabin_not_what_is_behind_it() {
     // A car at 12 m with a van parked 10 m behind it on the same bearing: no pulse reaches the van through the
     // car's windows (the glass returns a few, the seats some, and the cabin loses the rest), while the van shows
     // above the car.
-    let cfg = SimConfig::default();
     let mut rng = ChaCha8Rng::seed_from_u64(5);
     let (car, van) = (objects::car(&mut rng), objects::van(&mut rng));
     let broadside = objects::car(&mut rng);
-    let world = flat_world(vec![
+    let actors = vec![
         actor(car, 12.0, 0.0, 1),
         actor(van, 22.0, 0.0, 2),
         actor(broadside, 0.0, -8.0, 3),
-    ]);
-    let mut scene = Scene {
-        ground: world.ground,
-        prims: Vec::new(),
-        objects: Vec::new(),
-    };
-    world.scene_at(0.0, &mut scene);
-    let mut caster = Caster::new(&cfg.sensor);
-    let mut points = Vec::new();
-    caster.cast(&scene, &mut rng, &mut points);
+    ];
+    let (scene, _, points) = cast_flat(actors, &mut rng);
     let (c, v) = (scene.objects[0].bbox, scene.objects[1].bbox);
     let points: Vec<Vector3<f64>> = points
         .iter()
@@ -374,7 +372,6 @@ fn bad_configs_are_rejected() {
 #[test]
 fn foliage_is_noisy_and_partly_transparent() {
     use velofcn_sim::shape::{Material, Shape, Surface};
-    let cfg = SimConfig::default();
     let leaves = Material {
         reflectance: 0.4,
         spread: 0.1,
@@ -398,15 +395,7 @@ fn foliage_is_noisy_and_partly_transparent() {
     let wall = objects::building(&mut rng, 30.0, 1.0);
     let mut wall = actor(wall, 20.0, 0.0, 2);
     wall.yaw = std::f64::consts::FRAC_PI_2;
-    let world = flat_world(vec![actor(crown, 10.0, 0.0, 1), wall]);
-    let mut scene = Scene {
-        ground: world.ground,
-        prims: Vec::new(),
-        objects: Vec::new(),
-    };
-    world.scene_at(0.0, &mut scene);
-    let mut points = Vec::new();
-    Caster::new(&cfg.sensor).cast(&scene, &mut rng, &mut points);
+    let (_, _, points) = cast_flat(vec![actor(crown, 10.0, 0.0, 1), wall], &mut rng);
     // Rays through the crown's silhouette (elevation above 0 at 10 m: the crown spans z 1..4 above the ground).
     let through: Vec<_> = points
         .iter()
