@@ -1,23 +1,5 @@
 //! **Not in the paper.** A calibrated confidence in [0, 1] beside the unbounded rank score (the
 //! `[detect.confidence]` table).
-//!
-//! [`Detection::score`](crate::Detection::score) ranks detections but has no scale: the paper's count, or the
-//! product of `[detect.rank]` (0.04-155 on simulated frames). A consumer that fuses or thresholds detections needs
-//! a probability, as Autoware's `existence_probability`. [`Detection::confidence`](crate::Detection::confidence)
-//! is that score mapped through a monotone table:
-//!
-//! `confidence(s) = c_k + (c_{k+1} - c_k) (ln s - ln s_k) / (ln s_{k+1} - ln s_k)` for `s_k <= s <= s_{k+1}`,
-//!
-//! `c_0` below the first knot (and for a score that is 0 or NaN), the last `c` above the last knot. Knot scores
-//! `s_k` rise strictly and knot confidences `c_k` never fall, so the confidence orders detections as the score
-//! does. **Meaning**: `c` is the probability that the detection is a true car, a box whose bird's-eye-view IoU with
-//! a ground-truth car's box is at least `bev_iou` (0.7, KITTI's Car criterion), each car matching at most one
-//! detection (the highest-scored one; duplicates are false).
-//!
-//! The table is fitted by [`ConfidenceConfig::fit`] (histogram binning of the score, then isotonic regression by
-//! pool-adjacent-violators, Zadrozny and Elkan 2002), on simulated tuning frames only: `velofcn calibrate`. It holds
-//! for the `[detect]` settings and the model it was fitted with; refit after changing either. An empty table (the
-//! default) leaves the confidence uncalibrated: the vehicle probability of the picked cell.
 
 use crate::error::{Result, invalid};
 use serde::{Deserialize, Serialize};
@@ -25,7 +7,25 @@ use serde::{Deserialize, Serialize};
 /// Most knots a table holds (it lives in the `Copy` [`crate::DetectConfig`]).
 pub const MAX_KNOTS: usize = 16;
 
-/// The calibration table (the `[detect.confidence]` table; see the [module](self)).
+/// The calibration table (the `[detect.confidence]` table).
+///
+/// [`Detection::score`](crate::Detection::score) ranks detections but has no scale: the paper's count, or the
+/// product of `[detect.rank]` (0.04-155 on simulated frames). A consumer that fuses or thresholds detections needs
+/// a probability, as Autoware's `existence_probability`. [`Detection::confidence`](crate::Detection::confidence)
+/// is that score mapped through a monotone table:
+///
+/// `confidence(s) = c_k + (c_{k+1} - c_k) (ln s - ln s_k) / (ln s_{k+1} - ln s_k)` for `s_k <= s <= s_{k+1}`,
+///
+/// `c_0` below the first knot (and for a score that is 0 or NaN), the last `c` above the last knot. Knot scores
+/// `s_k` rise strictly and knot confidences `c_k` never fall, so the confidence orders detections as the score
+/// does. **Meaning**: `c` is the probability that the detection is a true car, a box whose bird's-eye-view IoU with
+/// a ground-truth car's box is at least `bev_iou` (0.7, KITTI's Car criterion), each car matching at most one
+/// detection (the highest-scored one; duplicates are false).
+///
+/// The table is fitted by [`ConfidenceConfig::fit`] (histogram binning of the score, then isotonic regression by
+/// pool-adjacent-violators, Zadrozny and Elkan 2002), on simulated tuning frames only: `velofcn calibrate`. It holds
+/// for the `[detect]` settings and the model it was fitted with; refit after changing either. An empty table (the
+/// default) leaves the confidence uncalibrated: the vehicle probability of the picked cell.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(try_from = "ConfidenceToml", into = "ConfidenceToml")]
 pub struct ConfidenceConfig {
@@ -184,7 +184,7 @@ impl ConfidenceConfig {
         self.n_score > 0
     }
 
-    /// The confidence of a detection of rank score `score` (see the [module](self)), or `fallback` clamped to
+    /// The confidence of a detection of rank score `score` (see [`ConfidenceConfig`]), or `fallback` clamped to
     /// [0, 1] without a table. Always in [0, 1]; allocation-free.
     pub fn confidence(&self, score: f32, fallback: f32) -> f32 {
         let (s, c) = (self.scores(), self.confidences());
